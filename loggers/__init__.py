@@ -1,0 +1,1 @@
+"""Capture and files: MCAP writing and reading, importers, hardware capture (comes with the logger issue)."""

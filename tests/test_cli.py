@@ -1,0 +1,70 @@
+"""The command line: results, help, and one clear line with exit code 2 for a user's mistake."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def _run(*arguments):
+    return subprocess.run([sys.executable, "-m", "workbench.cli", *arguments], capture_output=True, text=True, timeout=600)
+
+
+def test_simulate_writes_the_summary_json(tmp_path):
+    target = tmp_path / "summary.json"
+    result = _run("simulate", "--experiment", "square", "--controller", "pid", "--duration", "4", "--summary-json", str(target))
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(target.read_text())
+    for axis in ("x", "y"):
+        assert set(summary["axes"][axis]) >= {"converged_at_s", "overshoot_percent", "steady_state_error_um", "rms_error_um"}
+    assert list(tmp_path.iterdir()) == [target]
+
+
+@pytest.mark.parametrize("arguments, named", [
+    (["simulate", "--experiment", "triangle"], "--experiment"),
+    (["simulate", "--duration", "-1"], "--duration"),
+    (["simulate", "--duration", "0"], "--duration"),
+    (["simulate", "--rho", "1.5"], "--rho"),
+    (["simulate", "--rho", "0"], "--rho"),
+    (["simulate", "--effect", "magic:x=1"], "unknown effect"),
+    (["simulate", "--effect", "coulomb_friction:Fc_N=-1"], "Fc_N"),
+    (["simulate", "--effect", "coulomb_friction:Fx=1"], "Fc_N"),
+    (["simulate", "--effect", "mass_change:dM_kg=-5"], "mass"),
+    (["simulate", "--experiment", "speed-step", "--controller", "adaptive"], "speed-step"),
+])
+def test_bad_input_gives_one_line_and_exit_code_2(arguments, named, tmp_path):
+    target = tmp_path / "summary.json"
+    result = _run(*arguments, "--summary-json", str(target))
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert named in lines[0]
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_negative_mass_in_a_model_file_is_refused(tmp_path):
+    model = tmp_path / "model.toml"
+    model.write_text("[axes.x]\nmoving_mass_kg = -1.0\n")
+    result = _run("simulate", "--model", str(model))
+    assert result.returncode == 2 and "moving_mass_kg" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_model_file_effects_reach_the_simulation(tmp_path):
+    model = tmp_path / "model.toml"
+    model.write_text('[axes.x]\nmoving_mass_kg = 2.0\n\n[[effects]]\nname = "load_force"\naxis = "x"\nF_N = 3.0\n')
+    from workbench.cli import _build_parser, _simulation_settings
+    settings, table, _ = _simulation_settings(_build_parser().parse_args(["simulate", "--model", str(model)]))
+    assert table.x.moving_mass_kg == 2.0
+    assert [(e.name, e.axis, e.parameters) for e in settings.effects] == [("load_force", "x", {"F_N": 3.0})]
+
+
+@pytest.mark.parametrize("command", [[], ["simulate"], ["demo"]])
+def test_help_on_every_command(command):
+    result = _run(*command, "--help")
+    assert result.returncode == 0 and "usage" in result.stdout
+
+
+def test_workbench_imports_no_io_library():
+    code = "import sys, workbench.simulation, workbench.cli; print([m for m in ('mcap', 'rerun') if m in sys.modules])"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.stdout.strip() == "[]", result.stderr

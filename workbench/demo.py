@@ -1,0 +1,58 @@
+"""``workbench demo``: the paper's experiments under PID and adaptive control, beside the paper's numbers."""
+from __future__ import annotations
+
+from tqdm import tqdm
+
+from workbench.effects import Effect
+from workbench.metrics import summarize
+from workbench.simulation import SimulationSettings, simulate
+
+__all__ = ["DEMO_RUNS", "run_demo", "format_table"]
+
+DISTURBANCE = Effect("step_disturbance", {"F_N": 15.0, "t_s": 4.4}, axis="x")
+
+#: (label, settings, what the paper reports)
+DEMO_RUNS = (
+    ("square, adaptive", SimulationSettings(experiment="square", controller="adaptive"),
+     "converges in 1.5-2 s; static error ±2 µm (X), ±2.5 µm (Y)"),
+    ("square, PID", SimulationSettings(experiment="square", controller="pid"),
+     "large overshoot and static error"),
+    ("circle, adaptive", SimulationSettings(experiment="circle", controller="adaptive"), "tracks more precisely than PID"),
+    ("circle, PID", SimulationSettings(experiment="circle", controller="pid"), ""),
+    ("s-curve + 15 N, adaptive", SimulationSettings(experiment="s-curve", controller="adaptive", effects=(DISTURBANCE,)),
+     "compensates the disturbance"),
+    ("s-curve + 15 N, PID", SimulationSettings(experiment="s-curve", controller="pid", effects=(DISTURBANCE,)),
+     "keeps large errors"),
+    ("speed step", SimulationSettings(experiment="speed-step", controller="pid"), "0.15 s to the reference, no overshoot"),
+)
+
+
+def _number(value, digits=1):
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def format_table(results: list) -> str:
+    """The results table as aligned text, one row per run and axis."""
+    header = f"{'run':26} {'axis':4} {'conv. s':>8} {'overshoot %':>11} {'static µm':>10} {'rms µm':>9} {'extra':>22}  paper"
+    lines = [header, "-" * len(header)]
+    for label, summary, paper in results:
+        for axis, numbers in summary["axes"].items():
+            extra = ""
+            if "rise_time_98_s" in numbers:
+                extra = f"98% {_number(numbers['rise_time_98_s'], 3)} s, os {_number(numbers['velocity_overshoot_percent'], 2)}%"
+            elif "disturbance_recovery_s" in numbers:
+                recovery = numbers["disturbance_recovery_s"]
+                extra = "not recovered" if recovery is None else f"recovers in {recovery:.3f} s"
+            lines.append(f"{label:26} {axis:4} {_number(numbers['converged_at_s'], 3):>8} "
+                         f"{_number(numbers['overshoot_percent']):>11} {_number(numbers['steady_state_error_um']):>10} "
+                         f"{_number(numbers['rms_error_um']):>9} {extra:>22}  {paper if axis == 'x' else ''}")
+    return "\n".join(lines)
+
+
+def run_demo() -> list:
+    """Simulate every demo run, print the table, return ``[{"run", "summary", "paper"}]``."""
+    results = []
+    for label, settings, paper in tqdm(DEMO_RUNS, desc="simulating", unit="run"):
+        results.append((label, summarize(simulate(settings)), paper))
+    print(format_table(results))
+    return [{"run": label, "summary": summary, "paper": paper} for label, summary, paper in results]

@@ -1,0 +1,95 @@
+"""Phase inductance, its slope and the phase force law of one LSRM axis (PHYSICS.md §2).
+
+Positions in m, currents in A, inductances in H, forces in N. Phase k (0, 1, 2 for a, b, c)
+of an axis with pole pitch p has ``α_k = 2π x / p − 2π k / 3``; 0 m is phase a aligned.
+``L_k = L_mean + LΔ cos α_k``, ``dL_k/dx = −(2π LΔ/p) sin α_k``, ``f_k = ½ i_k² dL_k/dx``.
+All functions are compiled with numba; the plant calls :func:`phase_sin_cos` once per
+evaluation and the ``*_from_angle`` forms, the rest of the code the scalar forms.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "PHASE_COUNT",
+    "phase_angle",
+    "phase_sin_cos",
+    "inductance_from_angle",
+    "inductance_slope_from_angle",
+    "inductance",
+    "inductance_slope",
+    "phase_force",
+    "current_for_force",
+]
+
+PHASE_COUNT = 3
+_SIN_SHIFT = math.sin(2.0 * math.pi / 3.0)
+_COS_SHIFT = math.cos(2.0 * math.pi / 3.0)
+
+
+@njit(cache=True)
+def phase_angle(x: float, phase: int, pitch: float) -> float:
+    """Electrical angle α_k of phase ``phase`` (0, 1, 2) at position ``x``, in rad."""
+    return 2.0 * math.pi * x / pitch - 2.0 * math.pi * phase / 3.0
+
+
+@njit(cache=True)
+def phase_sin_cos(x: float, pitch: float, sines: np.ndarray, cosines: np.ndarray) -> None:
+    """Fill ``sines``/``cosines`` (3,) with sin α_k, cos α_k of the three phases (one sin, one cos)."""
+    alpha = 2.0 * math.pi * x / pitch
+    sines[0] = math.sin(alpha)
+    cosines[0] = math.cos(alpha)
+    for k in range(1, PHASE_COUNT):
+        sines[k] = sines[k - 1] * _COS_SHIFT - cosines[k - 1] * _SIN_SHIFT
+        cosines[k] = cosines[k - 1] * _COS_SHIFT + sines[k - 1] * _SIN_SHIFT
+
+
+@njit(cache=True)
+def inductance_from_angle(cos_alpha: float, l_mean: float, l_swing: float) -> float:
+    """L_k = L_mean + LΔ cos α_k, in H (eq. 3)."""
+    return l_mean + l_swing * cos_alpha
+
+
+@njit(cache=True)
+def inductance_slope_from_angle(sin_alpha: float, pitch: float, l_swing: float) -> float:
+    """dL_k/dx = −(2π LΔ / p) sin α_k, in H/m."""
+    return -2.0 * math.pi * l_swing / pitch * sin_alpha
+
+
+@njit(cache=True)
+def inductance(x: float, phase: int, pitch: float, l_mean: float, l_swing: float) -> float:
+    """L_k(x) in H."""
+    return inductance_from_angle(math.cos(phase_angle(x, phase, pitch)), l_mean, l_swing)
+
+
+@njit(cache=True)
+def inductance_slope(x: float, phase: int, pitch: float, l_swing: float) -> float:
+    """dL_k/dx at x, in H/m."""
+    return inductance_slope_from_angle(math.sin(phase_angle(x, phase, pitch)), pitch, l_swing)
+
+
+@njit(cache=True)
+def phase_force(x: float, current: float, phase: int, pitch: float, l_swing: float) -> float:
+    """f_k = ½ i² dL_k/dx = −(π LΔ i² / p) sin α_k, in N: quadratic in current, pulls towards alignment."""
+    return 0.5 * current * current * inductance_slope(x, phase, pitch, l_swing)
+
+
+@njit(cache=True)
+def current_for_force(x: float, force: float, phase: int, pitch: float, l_swing: float) -> float:
+    """Exact inverse of :func:`phase_force`: the current giving ``force``, in A.
+
+    Returns +inf where the phase gives no force (sin α_k = 0) and NaN where it cannot give a
+    force of this sign.
+    """
+    slope = inductance_slope(x, phase, pitch, l_swing)
+    if force == 0.0:
+        return 0.0
+    if slope == 0.0:
+        return math.inf
+    ratio = 2.0 * force / slope
+    if ratio < 0.0:
+        return math.nan
+    return math.sqrt(ratio)
