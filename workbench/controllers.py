@@ -58,10 +58,15 @@ def pid_step(error: float, velocity: float, state: np.ndarray, kp: float, ki: fl
 
 
 @njit(cache=True)
-def speed_pi_step(error: float, state: np.ndarray, kp: float, ki: float, period: float,
-                  force_limit: float) -> float:
-    """PI speed-loop force in N before saturation, from the velocity error (m/s); ``state[0]`` is ∫e (m)."""
-    unclipped = kp * error + ki * state[0]
+def speed_pi_step(reference: float, velocity: float, state: np.ndarray, kp: float, ki: float,
+                  setpoint_weight: float, period: float, force_limit: float) -> float:
+    """PI speed-loop force in N before saturation: ``Kp (b r − v) + Ki ∫(r − v)``, velocities in m/s.
+
+    ``setpoint_weight`` b = 0 is the I-P form: the reference acts through the integrator only, so a
+    step gives no overshoot while the proportional term still rejects force ripple. ``state[0]`` is ∫e (m).
+    """
+    error = reference - velocity
+    unclipped = kp * (setpoint_weight * reference - velocity) + ki * state[0]
     state[0] = _integrate_conditionally(state[0], error, period, unclipped, force_limit)
     return unclipped
 

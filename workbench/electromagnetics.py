@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
 
 __all__ = [
@@ -37,14 +36,16 @@ def phase_angle(x: float, phase: int, pitch: float) -> float:
 
 
 @njit(cache=True)
-def phase_sin_cos(x: float, pitch: float, sines: np.ndarray, cosines: np.ndarray) -> None:
-    """Fill ``sines``/``cosines`` (3,) with sin α_k, cos α_k of the three phases (one sin, one cos)."""
+def phase_sin_cos(x: float, pitch: float) -> tuple:
+    """(sin α_a, sin α_b, sin α_c, cos α_a, cos α_b, cos α_c) at x, from one sin and one cos."""
     alpha = 2.0 * math.pi * x / pitch
-    sines[0] = math.sin(alpha)
-    cosines[0] = math.cos(alpha)
-    for k in range(1, PHASE_COUNT):
-        sines[k] = sines[k - 1] * _COS_SHIFT - cosines[k - 1] * _SIN_SHIFT
-        cosines[k] = cosines[k - 1] * _COS_SHIFT + sines[k - 1] * _SIN_SHIFT
+    sin_a = math.sin(alpha)
+    cos_a = math.cos(alpha)
+    sin_b = sin_a * _COS_SHIFT - cos_a * _SIN_SHIFT
+    cos_b = cos_a * _COS_SHIFT + sin_a * _SIN_SHIFT
+    sin_c = sin_b * _COS_SHIFT - cos_b * _SIN_SHIFT
+    cos_c = cos_b * _COS_SHIFT + sin_b * _SIN_SHIFT
+    return sin_a, sin_b, sin_c, cos_a, cos_b, cos_c
 
 
 @njit(cache=True)

@@ -160,10 +160,15 @@ class PidGains:
 
 @dataclass(frozen=True)
 class SpeedLoopGains:
-    """PI speed loop: force = Kvp e_v + Kvi ∫e_v (N s/m, N/m)."""
+    """PI speed loop: force = Kvp (b v_ref − v) + Kvi ∫(v_ref − v) (N s/m, N/m); b = 0 is the I-P form.
+
+    Defaults place both closed-loop poles at −ω with ω = 5.83 / 0.15 s (98 % of a critically damped
+    step in 0.15 s): Kvp = 2 M ω − B, Kvi = M ω².
+    """
 
     kvp_N_s_per_m: float
     kvi_N_per_m: float
+    setpoint_weight: float = 0.0
     velocity_filter_s: float = 2e-3
 
 
@@ -224,8 +229,8 @@ class ControllerSettings:
 
     pid_x: PidGains = PidGains(kp_N_per_m=2.0e4, ki_N_per_m_s=2.0e4, kd_N_s_per_m=150.0)
     pid_y: PidGains = PidGains(kp_N_per_m=5.0e4, ki_N_per_m_s=5.0e4, kd_N_s_per_m=500.0)
-    speed_x: SpeedLoopGains = SpeedLoopGains(kvp_N_s_per_m=39.0, kvi_N_per_m=260.0)
-    speed_y: SpeedLoopGains = SpeedLoopGains(kvp_N_s_per_m=112.0, kvi_N_per_m=390.0)
+    speed_x: SpeedLoopGains = SpeedLoopGains(kvp_N_s_per_m=106.6, kvi_N_per_m=2267.0)
+    speed_y: SpeedLoopGains = SpeedLoopGains(kvp_N_s_per_m=319.3, kvi_N_per_m=6499.0)
     adaptive_x: AdaptiveSettings = AdaptiveSettings(am1=-1.93, am2=0.938, mass_guess_kg=3.0)
     adaptive_y: AdaptiveSettings = AdaptiveSettings(am1=-1.935, am2=0.938, mass_guess_kg=8.0)
     current_loop_bandwidth_rad_s: float = 2 * math.pi * 1000.0

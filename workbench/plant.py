@@ -33,14 +33,12 @@ def plant_derivative(state: np.ndarray, voltages: np.ndarray, t: float, constant
     x = state[0]
     v = state[1]
     pitch = constants[PC_PITCH]
-    sines = np.empty(PHASE_COUNT)
-    cosines = np.empty(PHASE_COUNT)
-    phase_sin_cos(x, pitch, sines, cosines)
+    angles = phase_sin_cos(x, pitch)
     electromagnetic = 0.0
     for k in range(PHASE_COUNT):
         current = max(state[2 + k], 0.0)
-        inductance = inductance_from_angle(cosines[k], constants[PC_L_MEAN], constants[PC_L_SWING])
-        slope = inductance_slope_from_angle(sines[k], pitch, constants[PC_L_SWING])
+        inductance = inductance_from_angle(angles[PHASE_COUNT + k], constants[PC_L_MEAN], constants[PC_L_SWING])
+        slope = inductance_slope_from_angle(angles[k], pitch, constants[PC_L_SWING])
         electromagnetic += 0.5 * current * current * slope
         di = (voltages[k] - constants[PC_RESISTANCE] * current - current * slope * v) / inductance
         if current <= 0.0 and di < 0.0:
@@ -59,14 +57,17 @@ def plant_derivative(state: np.ndarray, voltages: np.ndarray, t: float, constant
 
 @njit(cache=True)
 def plant_step(state: np.ndarray, voltages: np.ndarray, t: float, h: float, constants: np.ndarray,
-               effects: np.ndarray, forces: np.ndarray) -> None:
-    """Advance ``state`` in place by one classical RK4 step of ``h`` s; ``forces`` as at the step's start."""
-    k1 = np.empty(5)
-    k2 = np.empty(5)
-    k3 = np.empty(5)
-    k4 = np.empty(5)
-    trial = np.empty(5)
-    scratch = np.empty(2)
+               effects: np.ndarray, forces: np.ndarray, workspace: np.ndarray) -> None:
+    """Advance ``state`` in place by one classical RK4 step of ``h`` s; ``forces`` as at the step's start.
+
+    ``workspace`` (6, 5) is scratch memory, so the step allocates nothing.
+    """
+    k1 = workspace[0]
+    k2 = workspace[1]
+    k3 = workspace[2]
+    k4 = workspace[3]
+    trial = workspace[4]
+    scratch = workspace[5, :2]
     plant_derivative(state, voltages, t, constants, effects, k1, forces)
     for i in range(5):
         trial[i] = state[i] + 0.5 * h * k1[i]

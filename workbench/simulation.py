@@ -56,7 +56,7 @@ _FAST = {name: index for index, (name, _) in enumerate(CURRENT_SIGNALS)}
  CC_P0, CC_ZETA, CC_HOLD, CC_EXCITATION_FLOOR, CC_EXCITATION_WINDOW, CC_INTEGRAL, CC_DECAY, CC_ADAPTIVE,
  CC_THETA0, CC_THETA1, CC_THETA2, CC_THETA3, CC_CURRENT_KP, CC_CURRENT_KI, CC_FORCE_LIMIT, CC_VOLTAGE_LIMIT,
  CC_COMMON_FACTOR_FLOOR, CC_STATIC_GAIN_FLOOR, CC_DELAY_TICKS, CC_RESOLUTION, CC_GUARD, CC_MAX_POLE_RADIUS,
- CC_COUNT) = range(33)
+ CC_SETPOINT_WEIGHT, CC_COUNT) = range(34)
 
 #: Guard thresholds (dimensionless): see design.design_rst_from_theta.
 COMMON_FACTOR_FLOOR = 1e-3
@@ -107,6 +107,7 @@ def _controller_constants(axis, gains: ControllerSettings, adaptive: bool, delay
     c = np.zeros(CC_COUNT)
     c[CC_KP], c[CC_KI], c[CC_KD], c[CC_DERIVATIVE_FILTER] = pid.kp_N_per_m, pid.ki_N_per_m_s, pid.kd_N_s_per_m, pid.derivative_filter_s
     c[CC_KVP], c[CC_KVI], c[CC_VELOCITY_FILTER] = speed.kvp_N_s_per_m, speed.kvi_N_per_m, speed.velocity_filter_s
+    c[CC_SETPOINT_WEIGHT] = speed.setpoint_weight
     c[CC_AM1], c[CC_AM2], c[CC_RHO], c[CC_P0] = adapt.am1, adapt.am2, adapt.rho, adapt.p0
     c[CC_ZETA], c[CC_HOLD] = adapt.convergence_threshold, adapt.convergence_hold_samples
     c[CC_EXCITATION_FLOOR], c[CC_EXCITATION_WINDOW] = adapt.excitation_floor_m * MM_PER_M, adapt.excitation_window
@@ -170,6 +171,7 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
     currents_ref = np.zeros(3)
     voltages = np.zeros(3)
     forces = np.zeros(2)
+    workspace = np.zeros((6, 5))
     for a in range(2):
         c = controller_constants[a]
         theta[a] = c[CC_THETA0:CC_THETA3 + 1]
@@ -218,7 +220,8 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
             # control
             limit = c[CC_FORCE_LIMIT]
             if mode[a] == 2:
-                unclipped = speed_pi_step(velocity_reference[a, k] - velocity[a], speed_state[a], c[CC_KVP], c[CC_KVI], period, limit)
+                unclipped = speed_pi_step(velocity_reference[a, k], velocity[a], speed_state[a], c[CC_KVP],
+                                          c[CC_KVI], c[CC_SETPOINT_WEIGHT], period, limit)
                 command = unclipped
             else:
                 pid_output = 0.0
@@ -309,7 +312,7 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
                     fout[6 + p, g] = states[a, 2 + p]
                     fout[9 + p, g] = voltages[p]
                 for sub in range(substeps):
-                    plant_step(states[a], voltages, t_tick + sub * h, h, constants, effects, forces)
+                    plant_step(states[a], voltages, t_tick + sub * h, h, constants, effects, forces, workspace)
                     slow[a, 8, k] += forces[0] / (ticks_per_period * substeps)
                     slow[a, 9, k] += forces[1] / (ticks_per_period * substeps)
 
