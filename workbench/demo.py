@@ -23,6 +23,10 @@ DEMO_RUNS = (
      "compensates the disturbance"),
     ("s-curve + 15 N, PID", SimulationSettings(experiment="s-curve", controller="pid", effects=(DISTURBANCE,)),
      "keeps large errors"),
+    ("square + 15 N at 3.7 s, adaptive", SimulationSettings(experiment="square", controller="adaptive",
+     effects=(Effect("step_disturbance", {"F_N": 15.0, "t_s": 3.7}, axis="x"),)), "compensates the disturbance"),
+    ("square + 15 N at 3.7 s, PID", SimulationSettings(experiment="square", controller="pid",
+     effects=(Effect("step_disturbance", {"F_N": 15.0, "t_s": 3.7}, axis="x"),)), "keeps large errors"),
     ("speed step", SimulationSettings(experiment="speed-step", controller="pid"), "0.15 s to the reference, no overshoot"),
 )
 
@@ -33,7 +37,7 @@ def _number(value, digits=1):
 
 def format_table(results: list) -> str:
     """The results table as aligned text, one row per run and axis."""
-    header = f"{'run':26} {'axis':4} {'conv. s':>8} {'overshoot %':>11} {'static µm':>10} {'rms µm':>9} {'extra':>22}  paper"
+    header = f"{'run':34} {'axis':4} {'conv. s':>8} {'overshoot %':>11} {'static µm':>10} {'rms µm':>9} {'extra':>22}  paper"
     lines = [header, "-" * len(header)]
     for label, summary, paper in results:
         for axis, numbers in summary["axes"].items():
@@ -43,7 +47,7 @@ def format_table(results: list) -> str:
             elif "disturbance_recovery_s" in numbers:
                 recovery = numbers["disturbance_recovery_s"]
                 extra = "not recovered" if recovery is None else f"recovers in {recovery:.3f} s"
-            lines.append(f"{label:26} {axis:4} {_number(numbers['converged_at_s'], 3):>8} "
+            lines.append(f"{label:34} {axis:4} {_number(numbers['converged_at_s'], 3):>8} "
                          f"{_number(numbers['overshoot_percent']):>11} {_number(numbers['steady_state_error_um']):>10} "
                          f"{_number(numbers['rms_error_um']):>9} {extra:>22}  {paper if axis == 'x' else ''}")
     return "\n".join(lines)

@@ -81,7 +81,9 @@ def summarize(recording: Recording) -> dict:
             summary.update(_speed_step_metrics(t, channel[f"{axis}/vel_ref"], position))
         disturbance = [e for e in meta.get("effects", []) if e["name"] == "step_disturbance" and e["axis"] == axis]
         if disturbance:
-            summary["disturbance_recovery_s"] = _recovery_time(t, error, disturbance[0]["parameters"]["t_s"])
+            onset = disturbance[0]["parameters"]["t_s"]
+            later_steps = [step for step in steps if step > onset]
+            summary["disturbance_recovery_s"] = _recovery_time(t, error, onset, later_steps[0] if later_steps else math.inf)
         axes[axis] = summary
     return {"experiment": meta["experiment"], "controller": meta["controller"], "axes": axes}
 
@@ -100,12 +102,13 @@ def _speed_step_metrics(t, velocity_reference, position) -> dict:
     }
 
 
-def _recovery_time(t, error, onset_s):
-    """Seconds after ``onset_s`` until |error| stays within DISTURBANCE_BAND_M; None if it never does."""
-    after = t >= onset_s
-    outside = np.flatnonzero(after & (np.abs(error) > DISTURBANCE_BAND_M))
+def _recovery_time(t, error, onset_s, until_s):
+    """Seconds after ``onset_s`` until |error| stays within DISTURBANCE_BAND_M up to ``until_s``
+    (the next reference step, or the end); None if it never does."""
+    window = (t >= onset_s) & (t < until_s)
+    outside = np.flatnonzero(window & (np.abs(error) > DISTURBANCE_BAND_M))
     if outside.size == 0:
         return 0.0
-    if outside[-1] == len(t) - 1:
+    if outside[-1] == np.flatnonzero(window)[-1]:
         return None
     return float(t[outside[-1] + 1] - onset_s)
