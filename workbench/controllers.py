@@ -18,13 +18,13 @@ from numba import njit
 __all__ = ["current_pi_step", "pid_step", "speed_pi_step", "rst_output", "saturate"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def saturate(value: float, limit: float) -> float:
     """Clip ``value`` to [−limit, limit]."""
     return min(max(value, -limit), limit)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _integrate_conditionally(integral: float, error: float, period: float, output_unclipped: float,
                              limit: float) -> float:
     """Integrate ``error`` unless the output is clipped and the error would push it further out."""
@@ -34,7 +34,7 @@ def _integrate_conditionally(integral: float, error: float, period: float, outpu
     return integral + error * period
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def current_pi_step(reference: float, current: float, state: np.ndarray, phase: int, kp: float,
                     ki: float, period: float, voltage_limit: float) -> float:
     """Phase voltage in V from the PI current loop; ``state[phase]`` is its integral of error (A s)."""
@@ -44,7 +44,7 @@ def current_pi_step(reference: float, current: float, state: np.ndarray, phase: 
     return saturate(unclipped, voltage_limit)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pid_step(error: float, velocity: float, state: np.ndarray, kp: float, ki: float, kd: float,
              period: float, force_limit: float) -> float:
     """PID force in N before saturation: ``Kp e + Ki ∫e − Kd v`` (derivative on the measured velocity).
@@ -57,7 +57,7 @@ def pid_step(error: float, velocity: float, state: np.ndarray, kp: float, ki: fl
     return unclipped
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def speed_pi_step(reference: float, velocity: float, state: np.ndarray, kp: float, ki: float,
                   setpoint_weight: float, period: float, force_limit: float) -> float:
     """PI speed-loop force in N before saturation: ``Kp (b r − v) + Ki ∫(r − v)``, velocities in m/s.
@@ -71,7 +71,7 @@ def speed_pi_step(reference: float, velocity: float, state: np.ndarray, kp: floa
     return unclipped
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rst_output(R: np.ndarray, S: np.ndarray, T: np.ndarray, reference_history: np.ndarray,
                output_history: np.ndarray, own_output_history: np.ndarray) -> float:
     """Unsaturated RST output u(t) in the anti-windup form with A0 = q^d.

@@ -29,13 +29,13 @@ _SIN_SHIFT = math.sin(2.0 * math.pi / 3.0)
 _COS_SHIFT = math.cos(2.0 * math.pi / 3.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phase_angle(x: float, phase: int, pitch: float) -> float:
     """Electrical angle α_k of phase ``phase`` (0, 1, 2) at position ``x``, in rad."""
     return 2.0 * math.pi * x / pitch - 2.0 * math.pi * phase / 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phase_sin_cos(x: float, pitch: float) -> tuple:
     """(sin α_a, sin α_b, sin α_c, cos α_a, cos α_b, cos α_c) at x, from one sin and one cos."""
     alpha = 2.0 * math.pi * x / pitch
@@ -48,13 +48,13 @@ def phase_sin_cos(x: float, pitch: float) -> tuple:
     return sin_a, sin_b, sin_c, cos_a, cos_b, cos_c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def inductance_from_angle(cos_alpha: float, l_mean: float, l_swing: float) -> float:
     """L_k = L_mean + LΔ cos α_k, in H (eq. 3)."""
     return l_mean + l_swing * cos_alpha
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def inductance_slope_from_angle(sin_alpha: float, pitch: float, l_swing: float) -> float:
     """dL_k/dx = −(2π LΔ / p) sin α_k, in H/m."""
     return -2.0 * math.pi * l_swing / pitch * sin_alpha

@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def split_force(x: float, force: float, pitch: float, out: np.ndarray) -> None:
     """Split a total force command into the three phase force references (Table 2).
 
@@ -118,7 +118,7 @@ def build_force_to_current_table(axis: AxisParameters, *, size: int = 27) -> For
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lookup_current(
     x: float, force_magnitude: float, phase: int, pitch: float, force_max: float, currents: np.ndarray
 ) -> float:
@@ -154,7 +154,7 @@ def lookup_current(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def phase_current_references(
     x: float,
     force: float,

@@ -123,7 +123,7 @@ def _controller_constants(axis, gains: ControllerSettings, adaptive: bool, delay
     return c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _measure(x: float, noise: float, resolution: float, quantize: bool) -> float:
     """Encoder reading in m: true position plus noise, quantised to the resolution."""
     reading = x + noise
@@ -169,9 +169,8 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
     previous_position = np.zeros(2)
     phase_forces = np.zeros(3)
     currents_ref = np.zeros(3)
-    voltages = np.zeros(3)
+    voltages = np.zeros((2, 3))
     forces = np.zeros(2)
-    workspace = np.zeros((6, 5))
     for a in range(2):
         c = controller_constants[a]
         theta[a] = c[CC_THETA0:CC_THETA3 + 1]
@@ -295,24 +294,25 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
             t_tick = t + j * tick
             for a in range(2):
                 c = controller_constants[a]
-                constants = plant_constants[a]
-                effects = effects_x if a == 0 else effects_y
                 delayed = g - int(c[CC_DELAY_TICKS])
                 command = commands[a, delayed // ticks_per_period] if delayed >= 0 else 0.0
                 encoder = _measure(states[a, 0], noise[a, g], c[CC_RESOLUTION], quantize)
-                phase_current_references(encoder, command, constants[2], c[CC_FORCE_LIMIT],
+                phase_current_references(encoder, command, plant_constants[a, 2], c[CC_FORCE_LIMIT],
                                          tables[a], phase_forces, currents_ref)
                 for p in range(3):
-                    voltages[p] = current_pi_step(currents_ref[p], states[a, 2 + p], current_state[a], p,
-                                                  c[CC_CURRENT_KP], c[CC_CURRENT_KI], tick, c[CC_VOLTAGE_LIMIT])
+                    voltages[a, p] = current_pi_step(currents_ref[p], states[a, 2 + p], current_state[a], p,
+                                                     c[CC_CURRENT_KP], c[CC_CURRENT_KI], tick, c[CC_VOLTAGE_LIMIT])
                 fout = fast[a]
                 for p in range(3):
                     fout[p, g] = phase_forces[p]
                     fout[3 + p, g] = currents_ref[p]
                     fout[6 + p, g] = states[a, 2 + p]
-                    fout[9 + p, g] = voltages[p]
-                for sub in range(substeps):
-                    plant_step(states[a], voltages, t_tick + sub * h, h, constants, effects, forces, workspace)
+                    fout[9 + p, g] = voltages[a, p]
+            # the axes are independent: stepping them in turn lets their RK4 stages overlap
+            for sub in range(substeps):
+                for a in range(2):
+                    plant_step(states[a], voltages[a], t_tick + sub * h, h, plant_constants[a],
+                               effects_x if a == 0 else effects_y, forces)
                     slow[a, 8, k] += forces[0] / (ticks_per_period * substeps)
                     slow[a, 9, k] += forces[1] / (ticks_per_period * substeps)
 
