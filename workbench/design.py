@@ -7,6 +7,7 @@ All kernels are compiled with numba so the adaptive loop can redesign every samp
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,11 @@ GUARD_REASONS = {
     GUARD_UNSTABLE_MODEL: "A has a root outside the unit circle",
 }
 
+#: Upper bound on the Jacobi sweeps of :func:`_singular_values` (a few suffice for these sizes).
+_JACOBI_SWEEPS = 30
+#: Least relative widening of the singular-value bounds for rounding, see :func:`_bound_margin`.
+_BOUND_MARGIN = 1e-6
+
 
 @njit(cache=True)
 def _add_shifted(target: np.ndarray, column: int, poly: np.ndarray, shift: int, matrix: np.ndarray) -> None:
@@ -75,10 +81,10 @@ def solve_diophantine(A: np.ndarray, B: np.ndarray, Ac: np.ndarray) -> tuple:
         _add_shifted(Ac, k, A, r_degree - 1 - k, matrix)
     for j in range(n):
         _add_shifted(Ac, r_degree + j, B, n - 1 - j, matrix)
-    rhs = Ac.copy()
-    leading = np.zeros((D + 1, 1))
-    _add_shifted(Ac, 0, A, r_degree, leading)
-    rhs -= leading[:, 0]
+    # right-hand side: Ac minus the monic leading term q^r_degree · A of A R
+    rhs = Ac[1:].copy()
+    for i in range(1, n + 1):
+        rhs[i - 1] -= A[i]
     system = matrix[1:, :]
     R = np.zeros(r_degree + 1)
     R[0] = 1.0
@@ -86,13 +92,190 @@ def solve_diophantine(A: np.ndarray, B: np.ndarray, Ac: np.ndarray) -> tuple:
     scale = np.max(np.abs(system))
     if not (scale > 0.0) or not np.isfinite(scale):
         return R, S, False
-    singular = np.linalg.svd(system / scale)[1]
-    if singular[-1] < 1e-13 * singular[0]:
+    if _ill_conditioned(system / scale, 1e-13):
         return R, S, False
-    solution = np.linalg.solve(system, rhs[1:])
+    solution = _solve(system, rhs)
     R[1:] = solution[:r_degree]
     S[:] = solution[r_degree:]
     return R, S, True
+
+
+@njit(cache=True)
+def _check_finite(matrix: np.ndarray) -> None:
+    for value in matrix.flat:
+        if not np.isfinite(value):
+            raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+
+
+@njit(cache=True)
+def _singular_values(matrix: np.ndarray) -> np.ndarray:
+    """Singular values of ``matrix`` (m, n), m ≥ n, largest first, by one-sided Jacobi (Hestenes).
+
+    Overwrites ``matrix``: plane rotations make its columns orthogonal to rounding, and the
+    singular values are then the column norms (accurate to rounding relative to the largest).
+    For the few-by-few matrices of the designs this takes a handful of sweeps, far cheaper than a
+    LAPACK call from compiled code. Non-finite entries raise LinAlgError (as numpy.linalg.svd does).
+    """
+    _check_finite(matrix)
+    m, n = matrix.shape
+    tolerance = m * 2.220446049250313e-16
+    for _ in range(_JACOBI_SWEEPS):
+        rotated = False
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(m):
+                    alpha += matrix[i, p] * matrix[i, p]
+                    beta += matrix[i, q] * matrix[i, q]
+                    gamma += matrix[i, p] * matrix[i, q]
+                if abs(gamma) <= tolerance * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                tangent = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cosine = 1.0 / math.sqrt(1.0 + tangent * tangent)
+                sine = cosine * tangent
+                for i in range(m):
+                    column_p = matrix[i, p]
+                    column_q = matrix[i, q]
+                    matrix[i, p] = cosine * column_p - sine * column_q
+                    matrix[i, q] = sine * column_p + cosine * column_q
+        if not rotated:
+            break
+    values = np.empty(n)
+    for j in range(n):
+        total = 0.0
+        for i in range(m):
+            total += matrix[i, j] * matrix[i, j]
+        value = math.sqrt(total)
+        i = j  # insertion, largest first
+        while i > 0 and values[i - 1] < value:
+            values[i] = values[i - 1]
+            i -= 1
+        values[i] = value
+    return values
+
+
+@njit(cache=True)
+def _inverse_frobenius_norm(matrix: np.ndarray) -> float:
+    """‖M⁻¹‖_F of a square matrix, by Gauss-Jordan elimination with partial pivoting on a copy.
+
+    +inf when a pivot vanishes (M singular); NaN when M is not finite.
+    """
+    n = matrix.shape[0]
+    work = np.zeros((n, 2 * n))
+    for i in range(n):
+        for j in range(n):
+            work[i, j] = matrix[i, j]
+        work[i, n + i] = 1.0
+    for column in range(n):
+        pivot = column
+        for row in range(column + 1, n):
+            if abs(work[row, column]) > abs(work[pivot, column]):
+                pivot = row
+        if work[pivot, column] == 0.0:
+            return math.inf
+        for j in range(2 * n):
+            work[column, j], work[pivot, j] = work[pivot, j], work[column, j]
+        scale = work[column, column]
+        for j in range(column, 2 * n):
+            work[column, j] /= scale
+        for row in range(n):
+            if row != column:
+                factor = work[row, column]
+                for j in range(column, 2 * n):
+                    work[row, j] -= factor * work[column, j]
+    total = 0.0
+    for i in range(n):
+        for j in range(n, 2 * n):
+            total += work[i, j] * work[i, j]
+    return math.sqrt(total)
+
+
+@njit(cache=True)
+def _frobenius_norm(matrix: np.ndarray) -> float:
+    total = 0.0
+    for value in matrix.flat:
+        total += value * value
+    return math.sqrt(total)
+
+
+@njit(cache=True)
+def _bound_margin(matrix: np.ndarray, inverse_norm: float) -> float:
+    """Relative uncertainty of a computed ‖M⁻¹‖_F: ~n κ ε from the elimination, plus a floor."""
+    condition = _frobenius_norm(matrix) * inverse_norm
+    return _BOUND_MARGIN + 100.0 * matrix.shape[0] * condition * 2.220446049250313e-16
+
+
+@njit(cache=True)
+def _smallest_singular_value_below(matrix: np.ndarray, floor: float) -> bool:
+    """σ_min(M) < ``floor`` for a square M (n, n).
+
+    The bounds 1/‖M⁻¹‖_F ≤ σ_min ≤ √n/‖M⁻¹‖_F settle it unless ``floor`` lies between them (widened
+    by the rounding uncertainty of the computed inverse, :func:`_bound_margin`); only then is the
+    Jacobi SVD needed. Same answer, a fraction of
+    the cost: the guard runs every sample while the adaptive loop is converged.
+    """
+    inverse_norm = _inverse_frobenius_norm(matrix)
+    margin = _bound_margin(matrix, inverse_norm)
+    lower = 1.0 / inverse_norm
+    if lower * (1.0 - margin) >= floor:
+        return False
+    if math.sqrt(matrix.shape[0]) * lower * (1.0 + margin) < floor:
+        return True
+    return _singular_values(matrix.copy())[-1] < floor
+
+
+@njit(cache=True)
+def _ill_conditioned(matrix: np.ndarray, ratio: float) -> bool:
+    """σ_min(M) < ``ratio`` · σ_max(M) for a square M (n, n).
+
+    With κ_F = ‖M‖_F ‖M⁻¹‖_F, the 2-norm condition number κ = σ_max/σ_min obeys κ_F/n ≤ κ ≤ κ_F;
+    as in :func:`_smallest_singular_value_below`, the Jacobi SVD decides only between the bounds.
+    """
+    inverse_norm = _inverse_frobenius_norm(matrix)
+    margin = _bound_margin(matrix, inverse_norm)
+    inverse_condition = 1.0 / (_frobenius_norm(matrix) * inverse_norm)
+    if inverse_condition * (1.0 - margin) >= ratio:
+        return False
+    if matrix.shape[0] * inverse_condition * (1.0 + margin) < ratio:
+        return True
+    singular = _singular_values(matrix.copy())
+    return singular[-1] < ratio * singular[0]
+
+
+@njit(cache=True)
+def _solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """x with ``matrix x = rhs`` (square), by Gaussian elimination with partial pivoting, in place.
+
+    Overwrites ``matrix`` and ``rhs`` and returns ``rhs`` holding x. Raises LinAlgError on an
+    exactly singular matrix (the callers check the conditioning first).
+    """
+    n = rhs.shape[0]
+    for column in range(n):
+        pivot = column
+        for row in range(column + 1, n):
+            if abs(matrix[row, column]) > abs(matrix[pivot, column]):
+                pivot = row
+        if matrix[pivot, column] == 0.0:
+            raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+        if pivot != column:
+            for j in range(n):
+                matrix[column, j], matrix[pivot, j] = matrix[pivot, j], matrix[column, j]
+            rhs[column], rhs[pivot] = rhs[pivot], rhs[column]
+        for row in range(column + 1, n):
+            factor = matrix[row, column] / matrix[column, column]
+            for j in range(column + 1, n):
+                matrix[row, j] -= factor * matrix[column, j]
+            rhs[row] -= factor * rhs[column]
+    for row in range(n - 1, -1, -1):
+        total = rhs[row]
+        for j in range(row + 1, n):
+            total -= matrix[row, j] * rhs[j]
+        rhs[row] = total / matrix[row, row]
+    return rhs
 
 
 @njit(cache=True)
@@ -160,25 +343,32 @@ def design_rst_from_theta(theta: np.ndarray, Am: np.ndarray, A0: np.ndarray, int
     A = np.array([1.0, theta[0], theta[1]])
     B = np.array([theta[2], theta[3]])
     degree = A0.shape[0] - 1 + (Am.shape[0] - 1) - 2
-    empty = np.zeros(degree + 1)
     for value in theta:
         if not np.isfinite(value):
-            return empty, empty, empty, GUARD_NOT_FINITE
+            return _refused(degree, GUARD_NOT_FINITE)
     static_gain = B[0] + B[1]
     wrong_sign = sign_reference != 0.0 and static_gain * sign_reference <= 0.0
     if abs(static_gain) <= static_gain_floor * (abs(B[0]) + abs(B[1])) or wrong_sign:
-        return empty, empty, empty, GUARD_STATIC_GAIN
-    if _coprimeness(A, B) < common_factor_floor:
-        return empty, empty, empty, GUARD_COMMON_FACTOR
+        return _refused(degree, GUARD_STATIC_GAIN)
+    if _near_common_factor(A, B, common_factor_floor):
+        return _refused(degree, GUARD_COMMON_FACTOR)
     if _quadratic_root_radius(theta[0], theta[1]) > max_pole_radius:
-        return empty, empty, empty, GUARD_UNSTABLE_MODEL
+        return _refused(degree, GUARD_UNSTABLE_MODEL)
     R, S, T, ok = design_problem(A, B, Am, A0, integral, False)
     if not ok:
-        return empty, empty, empty, GUARD_UNSOLVABLE
-    for value in np.concatenate((R, S, T)):
-        if not np.isfinite(value):
-            return empty, empty, empty, GUARD_NOT_FINITE
+        return _refused(degree, GUARD_UNSOLVABLE)
+    for polynomial in (R, S, T):
+        for value in polynomial:
+            if not np.isfinite(value):
+                return _refused(degree, GUARD_NOT_FINITE)
     return R, S, T, GUARD_OK
+
+
+@njit(cache=True)
+def _refused(degree: int, reason: int) -> tuple:
+    """The (R, S, T, reason) of a refused design: zero polynomials of degree ``degree``."""
+    empty = np.zeros(degree + 1)
+    return empty, empty, empty, reason
 
 
 @njit(cache=True)
@@ -192,19 +382,23 @@ def _quadratic_root_radius(a1: float, a2: float) -> float:
 
 
 @njit(cache=True)
-def _coprimeness(A: np.ndarray, B: np.ndarray) -> float:
-    """Smallest singular value of the Sylvester matrix of A and B, each scaled to unit norm (0: common root)."""
-    a = A / np.sqrt(np.sum(A * A))
-    b = B / np.sqrt(np.sum(B * B))
-    n = a.shape[0] - 1
-    m = b.shape[0] - 1
+def _near_common_factor(A: np.ndarray, B: np.ndarray, floor: float) -> bool:
+    """Whether the smallest singular value of the Sylvester matrix of A and B, each scaled to unit
+    norm, is below ``floor`` (it is 0 when they share a root)."""
+    n = A.shape[0] - 1
+    m = B.shape[0] - 1
     size = n + m
+    norm_a = np.sqrt(np.sum(A * A))
+    norm_b = np.sqrt(np.sum(B * B))
     matrix = np.zeros((size, size))
     for row in range(m):
-        matrix[row, row:row + n + 1] = a
+        for i in range(n + 1):
+            matrix[row, row + i] = A[i] / norm_a
     for row in range(n):
-        matrix[m + row, row:row + m + 1] = b
-    return np.linalg.svd(matrix)[1][-1]
+        for i in range(m + 1):
+            matrix[m + row, row + i] = B[i] / norm_b
+    _check_finite(matrix)
+    return _smallest_singular_value_below(matrix, floor)
 
 
 @dataclass(frozen=True)

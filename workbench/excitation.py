@@ -141,7 +141,8 @@ def lookup_current(
     Current reference, A; NaN if ``x`` is not finite or ``force_magnitude`` is NaN.
     """
     last = currents.shape[0] - 1
-    row = (x - phase * pitch / 3.0) % pitch / pitch * last
+    turns = (x - phase * pitch / 3.0) / pitch
+    row = (turns - np.floor(turns)) * last  # the position modulo p, in rows (np.floor keeps NaN)
     column = math.sqrt(min(abs(force_magnitude) / force_max, 1.0)) * last
     if not (row >= 0.0 and column >= 0.0):
         return math.nan

@@ -14,6 +14,7 @@ from numba import njit
 
 __all__ = [
     "rls_update",
+    "rls_update_into",
     "relative_change",
     "ARX_GROUPS",
     "arx_regressor",
@@ -37,8 +38,14 @@ def rls_update(theta: np.ndarray, P: np.ndarray, phi: np.ndarray, y: float, rho:
     y : measured output s(t).
     rho : forgetting factor in (0, 1].
     """
+    return rls_update_into(theta, P, phi, y, rho, np.empty(theta.shape[0]))
+
+
+@njit(cache=True)
+def rls_update_into(theta: np.ndarray, P: np.ndarray, phi: np.ndarray, y: float, rho: float,
+                    P_phi: np.ndarray) -> float:
+    """:func:`rls_update` with its scratch vector Pφ (n,) given, so that it allocates nothing."""
     n = theta.shape[0]
-    P_phi = np.empty(n)
     for i in range(n):
         acc = 0.0
         for j in range(n):

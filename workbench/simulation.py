@@ -18,9 +18,10 @@ from workbench.design import GUARD_OK, GUARD_REASONS, design_rst_from_theta
 from workbench.effects import Effect, pack_force_effects, plant_modifiers
 from workbench.excitation import build_force_to_current_table, phase_current_references
 from workbench.experiments import EXPERIMENTS, ExperimentSettings, build_reference, default_duration
-from workbench.identification import ARX_GROUPS, arx_regressor, relative_change, rls_update, zoh_double_integrator
+from workbench.identification import ARX_GROUPS, arx_regressor, relative_change, rls_update_into, zoh_double_integrator
 from workbench.parameters import ControllerSettings, TableParameters, default_controllers, default_table
-from workbench.plant import PLANT_CONSTANT_COUNT, plant_step
+from workbench.electromagnetics import phase_a_sin_cos
+from workbench.plant import PC_PITCH, PLANT_CONSTANT_COUNT, constant_tuple, plant_step
 from workbench.recording import Channel, Event, Recording
 
 __all__ = ["SimulationSettings", "simulate", "POSITION_SIGNALS", "CURRENT_SIGNALS", "MODE_NAMES"]
@@ -142,12 +143,12 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
     slow: (2, len(POSITION_SIGNALS), count); fast: (2, len(CURRENT_SIGNALS), count·ticks_per_period).
     """
     tick = period / ticks_per_period
-    h = tick / substeps
     states = np.zeros((2, 5))
     theta = np.zeros((2, 4))
     covariance = np.zeros((2, 4, 4))
     theta_previous = np.zeros(4)
     phi = np.zeros(4)
+    P_phi = np.zeros(4)                  # RLS scratch
     positions_mm = np.zeros((2, 3))      # y(t), y(t-1), y(t-2) in mm (newest first)
     references_mm = np.zeros((2, 3))
     own_outputs = np.zeros((2, 3))       # RST's own saturated outputs w(t-i), N
@@ -167,12 +168,16 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
     current_state = np.zeros((2, 3))
     velocity = np.zeros(2)
     previous_position = np.zeros(2)
-    phase_forces = np.zeros(3)
-    currents_ref = np.zeros(3)
+    phase_forces = np.zeros((2, 3))      # the excitation's phase force and current references
+    currents_ref = np.zeros((2, 3))
+    last_inputs = np.full((2, 2), np.nan)  # (encoder, command) they were computed from
     voltages = np.zeros((2, 3))
-    forces = np.zeros(2)
+    models = np.zeros((2, 3))            # Am, the desired closed-loop poles
+    observers = np.zeros((2, 3))         # A0 = q² (integral action) or q, as its first 3 or 2 entries
     for a in range(2):
         c = controller_constants[a]
+        models[a, 0], models[a, 1], models[a, 2] = 1.0, c[CC_AM1], c[CC_AM2]
+        observers[a, 0] = 1.0
         theta[a] = c[CC_THETA0:CC_THETA3 + 1]
         for i in range(4):
             covariance[a, i, i] = c[CC_P0]
@@ -181,140 +186,233 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
     for k in range(count):
         t = k * period
         for a in range(2):
-            c = controller_constants[a]
-            position = _measure(states[a, 0], noise[a, k * ticks_per_period], c[CC_RESOLUTION], quantize)
-            # velocity estimate: filtered encoder difference
-            if k > 0:
-                raw = (position - previous_position[a]) / period
-                gain = period / (c[CC_VELOCITY_FILTER] + period)
-                velocity[a] += gain * (raw - velocity[a])
-            previous_position[a] = position
-            y = position * MM_PER_M
-            positions_mm[a, 2] = positions_mm[a, 1]
-            positions_mm[a, 1] = positions_mm[a, 0]
-            positions_mm[a, 0] = y
-            references_mm[a, 2] = references_mm[a, 1]
-            references_mm[a, 1] = references_mm[a, 0]
-            references_mm[a, 0] = reference[a, k] * MM_PER_M
-            # identification: phi(t) = (-y(t-1), -y(t-2), f(t-1), f(t-2))
-            prediction_error = 0.0
-            if k >= 2:
-                arx_regressor(positions_mm[a, 1], positions_mm[a, 2], applied[a, 1], applied[a, 2], phi)
-                theta_previous[:] = theta[a]
-                prediction_error = rls_update(theta[a], covariance[a], phi, y, c[CC_RHO])
-            window = int(c[CC_EXCITATION_WINDOW])
-            increment = (positions_mm[a, 0] - positions_mm[a, 1]) ** 2 if k >= 1 else 0.0
-            slot = k % window
-            excitation_sum[a] += increment - excitation[a, slot]
-            excitation[a, slot] = increment
-            excited = k >= 2 and math.sqrt(max(excitation_sum[a], 0.0) / window) > c[CC_EXCITATION_FLOOR]
-            if excited:
-                if relative_change(theta[a], theta_previous, ARX_GROUPS) < c[CC_ZETA]:
-                    hold_count[a] += 1
-                else:
-                    hold_count[a] = 0
-                if hold_count[a] >= c[CC_HOLD]:
-                    converged[a] = True
+            position, prediction_error, excited, pid_output = _measure_identify_pid(
+                a, k, ticks_per_period, period, quantize, controller_constants, states, noise, reference,
+                velocity, previous_position, positions_mm, references_mm, applied, theta, theta_previous,
+                covariance, phi, P_phi, excitation, excitation_sum, hold_count, converged, mode, pid_state)
             guard = GUARD_OK
-            # control
-            limit = c[CC_FORCE_LIMIT]
-            if mode[a] == 2:
-                unclipped = speed_pi_step(velocity_reference[a, k], velocity[a], speed_state[a], c[CC_KVP],
-                                          c[CC_KVI], c[CC_SETPOINT_WEIGHT], period, limit)
-                command = unclipped
-            else:
-                pid_output = 0.0
-                if mode[a] == 0:
-                    pid_output = pid_step(reference[a, k] - position, velocity[a], pid_state[a], c[CC_KP], c[CC_KI], c[CC_KD], period, limit)
-                if c[CC_ADAPTIVE] > 0.0 and converged[a] and excited:
-                    am = np.array([1.0, c[CC_AM1], c[CC_AM2]])
-                    integral = c[CC_INTEGRAL] > 0.0
-                    a0 = np.zeros(3 if integral else 2)
-                    a0[0] = 1.0
-                    if c[CC_GUARD] > 0.0:
-                        new_R, new_S, new_T, guard = design_rst_from_theta(
-                            theta[a], am, a0, integral, 1.0, c[CC_COMMON_FACTOR_FLOOR],
-                            c[CC_STATIC_GAIN_FLOOR], c[CC_MAX_POLE_RADIUS])
-                    else:
-                        new_R, new_S, new_T, guard = design_rst_from_theta(
-                            theta[a], am, a0, integral, 0.0, 0.0, -1.0, math.inf)
-                    if guard == GUARD_OK:
-                        degree = new_R.shape[0]
-                        R[a, :degree] = new_R
-                        S[a, :degree] = new_S
-                        T[a, :degree] = new_T
-                        if mode[a] == 0:
-                            mode[a] = 1
-                            own_outputs[a, 1:] = applied[a, 1:]
-                            offset[a] = pid_output - rst_output(R[a], S[a], T[a], references_mm[a], positions_mm[a], own_outputs[a])
-                if mode[a] == 1:
-                    unclipped = rst_output(R[a], S[a], T[a], references_mm[a], positions_mm[a], own_outputs[a])
-                    own = saturate(unclipped, limit)
-                    own_outputs[a, 2] = own_outputs[a, 1]
-                    own_outputs[a, 1] = own
-                    unclipped += offset[a]
-                    offset[a] *= c[CC_DECAY]
-                else:
-                    unclipped = pid_output
-                command = saturate(unclipped, limit)
-            applied[a, 2] = applied[a, 1]
-            applied[a, 1] = command
-            commands[a, k] = command
-            out = slow[a]
-            out[0, k] = reference[a, k]
-            out[1, k] = position
-            out[2, k] = states[a, 0]
-            out[3, k] = velocity[a]
-            out[4, k] = states[a, 1]
-            out[5, k] = velocity_reference[a, k]
-            out[6, k] = command
-            out[7, k] = unclipped
-            out[10, k] = mode[a]
-            out[11, k] = 1.0 if abs(unclipped) > limit else 0.0
-            out[12, k] = 1.0 if excited else 0.0
-            out[13, k] = 1.0 if converged[a] else 0.0
-            out[14, k] = guard
-            for i in range(4):
-                out[15 + i, k] = theta[a, i]
-            index = 19
-            for i in range(4):
-                for j in range(i, 4):
-                    out[index, k] = covariance[a, i, j]
-                    index += 1
-            out[29, k] = prediction_error
-            for i in range(3):
-                out[30 + i, k] = R[a, i]
-                out[33 + i, k] = S[a, i]
-                out[36 + i, k] = T[a, i]
-            out[8, k] = 0.0
-            out[9, k] = 0.0
+            if mode[a] != 2 and controller_constants[a, CC_ADAPTIVE] > 0.0 and converged[a] and excited:
+                guard = _redesign(a, pid_output, controller_constants, theta, models, observers, R, S, T, mode,
+                                  own_outputs, applied, offset, references_mm, positions_mm)
+            _command_and_record(a, k, period, position, prediction_error, excited, pid_output, guard,
+                                controller_constants, states, reference, velocity_reference, velocity, speed_state,
+                                R, S, T, mode, own_outputs, offset, references_mm, positions_mm, applied, commands,
+                                theta, covariance, converged, slow)
         # current loops and plant, ticks_per_period ticks
-        for j in range(ticks_per_period):
-            g = k * ticks_per_period + j
-            t_tick = t + j * tick
-            for a in range(2):
-                c = controller_constants[a]
-                delayed = g - int(c[CC_DELAY_TICKS])
-                command = commands[a, delayed // ticks_per_period] if delayed >= 0 else 0.0
-                encoder = _measure(states[a, 0], noise[a, g], c[CC_RESOLUTION], quantize)
-                phase_current_references(encoder, command, plant_constants[a, 2], c[CC_FORCE_LIMIT],
-                                         tables[a], phase_forces, currents_ref)
-                for p in range(3):
-                    voltages[a, p] = current_pi_step(currents_ref[p], states[a, 2 + p], current_state[a], p,
-                                                     c[CC_CURRENT_KP], c[CC_CURRENT_KI], tick, c[CC_VOLTAGE_LIMIT])
-                fout = fast[a]
-                for p in range(3):
-                    fout[p, g] = phase_forces[p]
-                    fout[3 + p, g] = currents_ref[p]
-                    fout[6 + p, g] = states[a, 2 + p]
-                    fout[9 + p, g] = voltages[a, p]
-            # the axes are independent: stepping them in turn lets their RK4 stages overlap
-            for sub in range(substeps):
-                for a in range(2):
-                    plant_step(states[a], voltages[a], t_tick + sub * h, h, plant_constants[a],
-                               effects_x if a == 0 else effects_y, forces)
-                    slow[a, 8, k] += forces[0] / (ticks_per_period * substeps)
-                    slow[a, 9, k] += forces[1] / (ticks_per_period * substeps)
+        _current_loops_and_plant(k, t, ticks_per_period, tick, substeps, plant_constants, controller_constants,
+                                 effects_x, effects_y, tables, commands, noise, quantize, states,
+                                 current_state, phase_forces, currents_ref, last_inputs, voltages, fast, slow)
+
+
+# The position loop of one axis in one period, in three parts around the guarded design (which
+# allocates its polynomials): the other two are compiled without reference counting, like
+# _current_loops_and_plant, so the kernel's loop body creates no array views of its own.
+
+@njit(cache=True, _nrt=False)
+def _measure_identify_pid(a, k, ticks_per_period, period, quantize, controller_constants, states, noise, reference,
+                          velocity, previous_position, positions_mm, references_mm, applied, theta, theta_previous,
+                          covariance, phi, P_phi, excitation, excitation_sum, hold_count, converged, mode,
+                          pid_state) -> tuple:
+    """Encoder reading, velocity estimate, RLS step, excitation and eq. 17 tests, and the PID output
+    (0 unless in PID mode). Returns ``(position m, prediction error mm, excited, pid_output N)``."""
+    c = controller_constants[a]
+    position = _measure(states[a, 0], noise[a, k * ticks_per_period], c[CC_RESOLUTION], quantize)
+    # velocity estimate: filtered encoder difference
+    if k > 0:
+        raw = (position - previous_position[a]) / period
+        gain = period / (c[CC_VELOCITY_FILTER] + period)
+        velocity[a] += gain * (raw - velocity[a])
+    previous_position[a] = position
+    y = position * MM_PER_M
+    positions_mm[a, 2] = positions_mm[a, 1]
+    positions_mm[a, 1] = positions_mm[a, 0]
+    positions_mm[a, 0] = y
+    references_mm[a, 2] = references_mm[a, 1]
+    references_mm[a, 1] = references_mm[a, 0]
+    references_mm[a, 0] = reference[a, k] * MM_PER_M
+    # identification: phi(t) = (-y(t-1), -y(t-2), f(t-1), f(t-2))
+    prediction_error = 0.0
+    if k >= 2:
+        arx_regressor(positions_mm[a, 1], positions_mm[a, 2], applied[a, 1], applied[a, 2], phi)
+        for i in range(4):
+            theta_previous[i] = theta[a, i]
+        prediction_error = rls_update_into(theta[a], covariance[a], phi, y, c[CC_RHO], P_phi)
+    window = int(c[CC_EXCITATION_WINDOW])
+    increment = (positions_mm[a, 0] - positions_mm[a, 1]) ** 2 if k >= 1 else 0.0
+    slot = k % window
+    excitation_sum[a] += increment - excitation[a, slot]
+    excitation[a, slot] = increment
+    excited = k >= 2 and math.sqrt(max(excitation_sum[a], 0.0) / window) > c[CC_EXCITATION_FLOOR]
+    if excited:
+        if relative_change(theta[a], theta_previous, ARX_GROUPS) < c[CC_ZETA]:
+            hold_count[a] += 1
+        else:
+            hold_count[a] = 0
+        if hold_count[a] >= c[CC_HOLD]:
+            converged[a] = True
+    pid_output = 0.0
+    if mode[a] == 0:
+        pid_output = pid_step(reference[a, k] - position, velocity[a], pid_state[a], c[CC_KP], c[CC_KI], c[CC_KD],
+                              period, c[CC_FORCE_LIMIT])
+    return position, prediction_error, excited, pid_output
+
+
+@njit(cache=True)
+def _redesign(a, pid_output, controller_constants, theta, models, observers, R, S, T, mode, own_outputs, applied,
+              offset, references_mm, positions_mm) -> int:
+    """Guarded pole placement from θ̂ of axis ``a``; on success the new R, S, T, and the switch from
+    PID to RST (bumpless: the offset takes up the difference). Returns the guard code."""
+    c = controller_constants[a]
+    integral = c[CC_INTEGRAL] > 0.0
+    am = models[a]
+    a0 = observers[a, :3 if integral else 2]
+    if c[CC_GUARD] > 0.0:
+        new_R, new_S, new_T, guard = design_rst_from_theta(
+            theta[a], am, a0, integral, 1.0, c[CC_COMMON_FACTOR_FLOOR],
+            c[CC_STATIC_GAIN_FLOOR], c[CC_MAX_POLE_RADIUS])
+    else:
+        new_R, new_S, new_T, guard = design_rst_from_theta(
+            theta[a], am, a0, integral, 0.0, 0.0, -1.0, math.inf)
+    if guard == GUARD_OK:
+        degree = new_R.shape[0]
+        R[a, :degree] = new_R
+        S[a, :degree] = new_S
+        T[a, :degree] = new_T
+        if mode[a] == 0:
+            mode[a] = 1
+            own_outputs[a, 1:] = applied[a, 1:]
+            offset[a] = pid_output - rst_output(R[a], S[a], T[a], references_mm[a], positions_mm[a], own_outputs[a])
+    return guard
+
+
+@njit(cache=True, _nrt=False)
+def _command_and_record(a, k, period, position, prediction_error, excited, pid_output, guard, controller_constants,
+                        states, reference, velocity_reference, velocity, speed_state, R, S, T, mode, own_outputs,
+                        offset, references_mm, positions_mm, applied, commands, theta, covariance, converged,
+                        slow) -> None:
+    """The force command of the mode in force (speed PI, PID or RST), saturated, and the period's signals."""
+    c = controller_constants[a]
+    limit = c[CC_FORCE_LIMIT]
+    if mode[a] == 2:
+        unclipped = speed_pi_step(velocity_reference[a, k], velocity[a], speed_state[a], c[CC_KVP],
+                                  c[CC_KVI], c[CC_SETPOINT_WEIGHT], period, limit)
+        command = unclipped
+    else:
+        if mode[a] == 1:
+            unclipped = rst_output(R[a], S[a], T[a], references_mm[a], positions_mm[a], own_outputs[a])
+            own = saturate(unclipped, limit)
+            own_outputs[a, 2] = own_outputs[a, 1]
+            own_outputs[a, 1] = own
+            unclipped += offset[a]
+            offset[a] *= c[CC_DECAY]
+        else:
+            unclipped = pid_output
+        command = saturate(unclipped, limit)
+    applied[a, 2] = applied[a, 1]
+    applied[a, 1] = command
+    commands[a, k] = command
+    out = slow[a]
+    out[0, k] = reference[a, k]
+    out[1, k] = position
+    out[2, k] = states[a, 0]
+    out[3, k] = velocity[a]
+    out[4, k] = states[a, 1]
+    out[5, k] = velocity_reference[a, k]
+    out[6, k] = command
+    out[7, k] = unclipped
+    out[10, k] = mode[a]
+    out[11, k] = 1.0 if abs(unclipped) > limit else 0.0
+    out[12, k] = 1.0 if excited else 0.0
+    out[13, k] = 1.0 if converged[a] else 0.0
+    out[14, k] = guard
+    for i in range(4):
+        out[15 + i, k] = theta[a, i]
+    index = 19
+    for i in range(4):
+        for j in range(i, 4):
+            out[index, k] = covariance[a, i, j]
+            index += 1
+    out[29, k] = prediction_error
+    for i in range(3):
+        out[30 + i, k] = R[a, i]
+        out[33 + i, k] = S[a, i]
+        out[36 + i, k] = T[a, i]
+
+
+@njit(cache=True, _nrt=False, error_model="numpy")
+def _current_loops_and_plant(k: int, t: float, ticks_per_period: int, tick: float, substeps: int, plant_constants: np.ndarray,
+                             controller_constants: np.ndarray, effects_x: np.ndarray, effects_y: np.ndarray,
+                             tables: np.ndarray, commands: np.ndarray, noise: np.ndarray, quantize: bool,
+                             states: np.ndarray, current_state: np.ndarray, phase_forces: np.ndarray,
+                             currents_ref: np.ndarray, last_inputs: np.ndarray, voltages: np.ndarray, fast: np.ndarray,
+                             slow: np.ndarray) -> None:
+    """The ``ticks_per_period`` current-loop ticks of position-loop period ``k`` (from ``t`` s).
+
+    Per tick and axis: the delayed force command, the excitation and linearisation, the three PI
+    current loops; then ``substeps`` RK4 steps of both plants under the held voltages, the x and y
+    steps side by side (they are independent, so the CPU overlaps them). The plant state stays in
+    tuples for the whole period; the phase angle (sin α_a, cos α_a) is evaluated once per tick and
+    carried through its steps (see :func:`~workbench.plant.plant_step`).
+
+    Compiled without reference counting (``_nrt=False``, which also forbids any allocation here):
+    the atomic reference counts of array views otherwise took a third of the run time. Division
+    by zero cannot occur with valid parameters, so ``error_model="numpy"`` only drops its checks.
+    """
+    h = tick / substeps
+    constants_x = constant_tuple(plant_constants[0])
+    constants_y = constant_tuple(plant_constants[1])
+    state_x = (states[0, 0], states[0, 1], states[0, 2], states[0, 3], states[0, 4])
+    state_y = (states[1, 0], states[1, 1], states[1, 2], states[1, 3], states[1, 4])
+    produced_x = produced_y = disturbance_x = disturbance_y = 0.0
+    for j in range(ticks_per_period):
+        g = k * ticks_per_period + j
+        t_tick = t + j * tick
+        for a in range(2):
+            c = controller_constants[a]
+            state = state_x if a == 0 else state_y
+            # the command of tick g − delay, i.e. of period (g − delay) // ticks_per_period
+            lag_periods, lag_ticks = divmod(int(c[CC_DELAY_TICKS]), ticks_per_period)
+            source = k - lag_periods - (1 if j < lag_ticks else 0)
+            command = commands[a, source] if source >= 0 else 0.0
+            encoder = _measure(state[0], noise[a, g], c[CC_RESOLUTION], quantize)
+            forces_ref = phase_forces[a]
+            currents = currents_ref[a]
+            # a pure function of (encoder, command): at rest the encoder reading stays put for many ticks
+            if not (encoder == last_inputs[a, 0] and command == last_inputs[a, 1]):
+                phase_current_references(encoder, command, plant_constants[a, PC_PITCH], c[CC_FORCE_LIMIT],
+                                         tables[a], forces_ref, currents)
+                last_inputs[a, 0] = encoder
+                last_inputs[a, 1] = command
+            for p in range(3):
+                voltages[a, p] = current_pi_step(currents[p], state[2 + p], current_state[a], p,
+                                                 c[CC_CURRENT_KP], c[CC_CURRENT_KI], tick, c[CC_VOLTAGE_LIMIT])
+            out = fast[a]
+            for p in range(3):
+                out[p, g] = forces_ref[p]
+                out[3 + p, g] = currents[p]
+                out[6 + p, g] = state[2 + p]
+                out[9 + p, g] = voltages[a, p]
+        voltages_x = (voltages[0, 0], voltages[0, 1], voltages[0, 2])
+        voltages_y = (voltages[1, 0], voltages[1, 1], voltages[1, 2])
+        # the phase angle is evaluated afresh every tick and carried through its steps
+        angle_x = phase_a_sin_cos(state_x[0], constants_x[PC_PITCH])
+        angle_y = phase_a_sin_cos(state_y[0], constants_y[PC_PITCH])
+        for sub in range(substeps):
+            t_sub = t_tick + sub * h
+            state_x, angle_x, f_x, d_x = plant_step(state_x, angle_x, voltages_x, t_sub, h, constants_x, effects_x)
+            state_y, angle_y, f_y, d_y = plant_step(state_y, angle_y, voltages_y, t_sub, h, constants_y, effects_y)
+            produced_x += f_x
+            produced_y += f_y
+            disturbance_x += d_x
+            disturbance_y += d_y
+    for i in range(5):
+        states[0, i] = state_x[i]
+        states[1, i] = state_y[i]
+    samples = ticks_per_period * substeps
+    slow[0, 8, k] = produced_x / samples
+    slow[1, 8, k] = produced_y / samples
+    slow[0, 9, k] = disturbance_x / samples
+    slow[1, 9, k] = disturbance_y / samples
 
 
 def _plant_constants(axis, modifiers) -> np.ndarray:
@@ -347,10 +445,14 @@ def simulate(settings: SimulationSettings = SimulationSettings(), *, table: Tabl
                                      for axis, m in zip(axes, modifiers)])
     lookup = [build_force_to_current_table(axis) for axis in axes]
     tables = np.array([np.asarray(item.currents) for item in lookup])
-    generator = np.random.default_rng(settings.seed)
-    noise = generator.normal(0.0, 1.0, size=(2, count * ticks)) * settings.position_noise_m
-    slow = np.zeros((2, len(POSITION_SIGNALS), count))
-    fast = np.zeros((2, len(CURRENT_SIGNALS), count * ticks))
+    if settings.position_noise_m > 0.0:
+        generator = np.random.default_rng(settings.seed)
+        noise = generator.normal(0.0, 1.0, size=(2, count * ticks)) * settings.position_noise_m
+    else:
+        noise = np.zeros((2, count * ticks))
+    # the kernel writes every entry of both
+    slow = np.empty((2, len(POSITION_SIGNALS), count))
+    fast = np.empty((2, len(CURRENT_SIGNALS), count * ticks))
     _kernel(count, ticks, period, settings.substeps, plant_constants, controller_constants,
             pack_force_effects(settings.effects, "x"), pack_force_effects(settings.effects, "y"),
             tables, reference.position_m, reference.velocity_m_s, reference.loop == "speed", noise,
