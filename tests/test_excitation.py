@@ -111,9 +111,12 @@ def test_table_entries_invert_the_force_law(axis) -> None:
     np.testing.assert_allclose(table.forces_N, axis.force_limit_N * (np.arange(27) / 26) ** 2, rtol=1e-15)
     positions, forces = np.meshgrid(table.positions_m, table.forces_N, indexing="ij")
     # Written out here, independent of the module: f_a = −(π LΔ i² / p) sin(2π x / p).
-    produced = -math.pi * axis.inductance_swing_H * table.currents**2 / axis.pole_pitch_m * np.sin(
-        2 * math.pi * positions / axis.pole_pitch_m
-    )
+    # Nodes where sin α = 0 (0, p/2, p) hold the exact inverse a quarter of a grid spacing away.
+    sines = np.sin(2 * math.pi * positions / axis.pole_pitch_m)
+    singular = np.abs(sines) < 1e-9
+    assert singular[:, 0].sum() == 3
+    sines = np.where(singular, math.sin(2 * math.pi * (axis.pole_pitch_m / 26 / 4) / axis.pole_pitch_m), sines)
+    produced = -math.pi * axis.inductance_swing_H * table.currents**2 / axis.pole_pitch_m * sines
     below_cap = table.currents < axis.current_limit_A
     assert below_cap.sum() > 27 * 27 / 2
     np.testing.assert_allclose(np.abs(produced[below_cap]), forces[below_cap], rtol=1e-12, atol=0.0)
@@ -219,7 +222,7 @@ def test_lookup_error_of_the_27_by_27_table(name: str, axis) -> None:
     message = describe(name, report)
     assert away.worst_percent < 5.0, message
     assert away.rms_percent < 1.0, message
-    assert report.everywhere.rms_percent >= away.rms_percent, message
+    assert report.everywhere.worst_percent >= away.worst_percent, message  # a superset of points
     # The worst case again, by hand with the force law written out.
     x, force = away.worst_position_m, away.worst_force_N
     by_hand = capped_force_by_hand(axis, x, force, _TABLES[name].currents) - capped_force_by_hand(axis, x, force, None)

@@ -101,3 +101,17 @@ def test_covariance_winds_up_at_rest_and_the_guard_keeps_the_loop_safe(adaptive_
         assert np.all(channel[name][tripped] == channel[name][tripped - 1])
     summary = summarize(adaptive_square)["axes"]["x"]
     assert summary["steady_state_error_um"] <= 2.0
+
+
+def test_velocity_step_reaches_98_percent_in_0_15_s_without_overshoot():
+    summary = summarize(simulate(SimulationSettings(experiment="speed-step", controller="pid")))["axes"]
+    for axis in "xy":
+        assert summary[axis]["rise_time_98_s"] == pytest.approx(0.15, abs=0.03), summary[axis]
+        assert summary[axis]["velocity_overshoot_percent"] < 1.0, summary[axis]
+
+
+def test_pid_does_not_reject_the_15_N_disturbance_on_the_s_curve():
+    from workbench.effects import Effect
+    disturbance = (Effect("step_disturbance", {"F_N": 15.0, "t_s": 4.4}),)
+    pid = summarize(simulate(SimulationSettings(experiment="s-curve", controller="pid", effects=disturbance)))
+    assert pid["axes"]["x"]["disturbance_recovery_s"] is None

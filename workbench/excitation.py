@@ -111,6 +111,13 @@ def build_force_to_current_table(axis: AxisParameters, *, size: int = 27) -> For
     positions = np.linspace(0.0, pitch, size)
     forces = force_max * np.linspace(0.0, 1.0, size) ** 2
     exact = _exact_phase_a_current(axis, positions, forces)
+    # Where sin α_a = 0 the exact inverse is infinite; a capped node there would drive the fading
+    # phase of the neighbouring cells to the current limit even for tiny forces. Such nodes take the
+    # exact inverse a quarter of a grid spacing from the zero instead.
+    singular = np.abs(np.sin(phase_angle(positions, 0, pitch))) < 1e-9
+    if singular.any():
+        quarter = np.array([positions[1] / 4])
+        exact[singular, :] = _exact_phase_a_current(axis, quarter, forces)[0]
     currents = np.minimum(exact, axis.current_limit_A)
     currents.setflags(write=False)
     return ForceToCurrentTable(

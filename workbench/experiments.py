@@ -24,7 +24,8 @@ class ExperimentSettings:
     sine_frequency_hz: float = 0.5
     s_curve_distance_m: float = 20e-3
     s_curve_move_s: float = 0.5
-    s_curve_start_s: float = 0.5
+    s_curve_start_s: float = 3.5
+    s_curve_startup_step: bool = True
     s_curve_dwell_s: float = 1.0
     speed_step_m_s: float = 50e-3
     prbs_amplitude_m: float = 0.5e-3
@@ -111,6 +112,10 @@ def build_reference(experiment: str, *, count: int, period_s: float, seed: int =
         y = -x
     elif experiment == "s-curve":
         x, starts = _s_curve(t, settings)
+        if settings.s_curve_startup_step:
+            # identification start-up: one square-wave period before the S-curve, as in the nominal state
+            startup = t < 2 * settings.square_half_period_s
+            x = np.where(startup, _square(t, settings), x)
         y = x
         steps = tuple(starts)
     elif experiment == "prbs":

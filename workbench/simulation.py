@@ -192,8 +192,9 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
                 covariance, phi, P_phi, excitation, excitation_sum, hold_count, converged, mode, pid_state)
             guard = GUARD_OK
             if mode[a] != 2 and controller_constants[a, CC_ADAPTIVE] > 0.0 and converged[a] and excited:
-                guard = _redesign(a, pid_output, controller_constants, theta, models, observers, R, S, T, mode,
-                                  own_outputs, applied, offset, references_mm, positions_mm)
+                trusted = hold_count[a] >= controller_constants[a, CC_HOLD]
+                guard = _redesign(a, pid_output, trusted, controller_constants, theta, models, observers, R, S, T,
+                                  mode, own_outputs, applied, offset, references_mm, positions_mm)
             _command_and_record(a, k, period, position, prediction_error, excited, pid_output, guard,
                                 controller_constants, states, reference, velocity_reference, velocity, speed_state,
                                 R, S, T, mode, own_outputs, offset, references_mm, positions_mm, applied, commands,
@@ -258,10 +259,14 @@ def _measure_identify_pid(a, k, ticks_per_period, period, quantize, controller_c
 
 
 @njit(cache=True)
-def _redesign(a, pid_output, controller_constants, theta, models, observers, R, S, T, mode, own_outputs, applied,
-              offset, references_mm, positions_mm) -> int:
-    """Guarded pole placement from θ̂ of axis ``a``; on success the new R, S, T, and the switch from
-    PID to RST (bumpless: the offset takes up the difference). Returns the guard code."""
+def _redesign(a, pid_output, trusted, controller_constants, theta, models, observers, R, S, T, mode, own_outputs,
+              applied, offset, references_mm, positions_mm) -> int:
+    """Guarded pole placement from θ̂ of axis ``a``; returns the guard code.
+
+    The new R, S, T reach the loop only when the guard passes and ``trusted`` (eq. 17 holds now, over
+    the hold window: right after a dwell the estimate bursts or is still stale, and is not used even
+    when it passes the guard). The first accepted design switches from PID to RST (bumpless: the
+    offset takes up the difference)."""
     c = controller_constants[a]
     integral = c[CC_INTEGRAL] > 0.0
     am = models[a]
@@ -273,7 +278,7 @@ def _redesign(a, pid_output, controller_constants, theta, models, observers, R, 
     else:
         new_R, new_S, new_T, guard = design_rst_from_theta(
             theta[a], am, a0, integral, 0.0, 0.0, -1.0, math.inf)
-    if guard == GUARD_OK:
+    if guard == GUARD_OK and trusted:
         degree = new_R.shape[0]
         R[a, :degree] = new_R
         S[a, :degree] = new_S
