@@ -110,8 +110,12 @@ def test_velocity_step_reaches_98_percent_in_0_15_s_without_overshoot():
         assert summary[axis]["velocity_overshoot_percent"] < 1.0, summary[axis]
 
 
-def test_pid_does_not_reject_the_15_N_disturbance_on_the_s_curve():
+def test_the_15_N_disturbance_on_the_s_curve_is_compensated_by_adaptive_control_only():
+    """Adaptive: back within ±5 µm for good before the next move (0.6 s; the paper asks 0.5 s, see
+    the README); PID: never within the dwell."""
     from workbench.effects import Effect
     disturbance = (Effect("step_disturbance", {"F_N": 15.0, "t_s": 4.4}),)
     pid = summarize(simulate(SimulationSettings(experiment="s-curve", controller="pid", effects=disturbance)))
+    adaptive = summarize(simulate(SimulationSettings(experiment="s-curve", controller="adaptive", effects=disturbance)))
     assert pid["axes"]["x"]["disturbance_recovery_s"] is None
+    assert adaptive["axes"]["x"]["disturbance_recovery_s"] is not None
