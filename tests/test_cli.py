@@ -68,3 +68,12 @@ def test_workbench_imports_no_io_library():
     code = "import sys, workbench.simulation, workbench.cli; print([m for m in ('mcap', 'rerun') if m in sys.modules])"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.stdout.strip() == "[]", result.stderr
+
+
+def test_demo_prints_the_results_table(tmp_path):
+    target = tmp_path / "demo.json"
+    result = _run("demo", "--summary-json", str(target))
+    assert result.returncode == 0, result.stderr
+    assert "square, adaptive" in result.stdout and "speed step" in result.stdout
+    runs = json.loads(target.read_text())
+    assert {run["run"] for run in runs} >= {"square, adaptive", "square, PID", "speed step"}
