@@ -158,6 +158,16 @@ def _singular_values(matrix: np.ndarray) -> np.ndarray:
     return values
 
 
+@njit(cache=True, inline="always")
+def _pivot_row(matrix: np.ndarray, column: int, rows: int) -> int:
+    """Row in ``column .. rows−1`` with the largest |matrix[row, column]| (partial pivoting)."""
+    pivot = column
+    for row in range(column + 1, rows):
+        if abs(matrix[row, column]) > abs(matrix[pivot, column]):
+            pivot = row
+    return pivot
+
+
 @njit(cache=True)
 def _inverse_frobenius_norm(matrix: np.ndarray) -> float:
     """‖M⁻¹‖_F of a square matrix, by Gauss-Jordan elimination with partial pivoting on a copy.
@@ -171,10 +181,7 @@ def _inverse_frobenius_norm(matrix: np.ndarray) -> float:
             work[i, j] = matrix[i, j]
         work[i, n + i] = 1.0
     for column in range(n):
-        pivot = column
-        for row in range(column + 1, n):
-            if abs(work[row, column]) > abs(work[pivot, column]):
-                pivot = row
+        pivot = _pivot_row(work, column, n)
         if work[pivot, column] == 0.0:
             return math.inf
         for j in range(2 * n):
@@ -255,10 +262,7 @@ def _solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """
     n = rhs.shape[0]
     for column in range(n):
-        pivot = column
-        for row in range(column + 1, n):
-            if abs(matrix[row, column]) > abs(matrix[pivot, column]):
-                pivot = row
+        pivot = _pivot_row(matrix, column, n)
         if matrix[pivot, column] == 0.0:
             raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
         if pivot != column:

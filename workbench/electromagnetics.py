@@ -17,7 +17,6 @@ __all__ = [
     "PHASE_COUNT",
     "phase_angle",
     "phase_a_sin_cos",
-    "phase_sin_cos",
     "phase_sin_cos_from_a",
     "rotate_angle",
     "SERIES_ANGLE_LIMIT",
@@ -45,13 +44,6 @@ def phase_a_sin_cos(x: float, pitch: float) -> tuple:
     """(sin α_a, cos α_a) at x."""
     alpha = 2.0 * math.pi * x / pitch
     return math.sin(alpha), math.cos(alpha)
-
-
-@njit(cache=True, inline="always")
-def phase_sin_cos(x: float, pitch: float) -> tuple:
-    """(sin α_a, sin α_b, sin α_c, cos α_a, cos α_b, cos α_c) at x, from one sin and one cos."""
-    sin_a, cos_a = phase_a_sin_cos(x, pitch)
-    return phase_sin_cos_from_a(sin_a, cos_a)
 
 
 @njit(cache=True, inline="always")
