@@ -1,13 +1,21 @@
-"""The ``workbench`` command line: ``simulate`` and ``demo`` (more commands come with the logger)."""
+"""The ``workbench`` command line: ``simulate`` and ``demo`` here; each module in ``COMMAND_MODULES`` adds one more.
+
+A command module has ``register(commands)``: it adds its parser to the ``commands`` sub-parsers and sets
+``run`` (``arguments -> exit code``) as a default. A user's mistake is raised as
+:class:`workbench.errors.InputError` and printed as one line with exit code 2.
+"""
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
 import sys
 import tempfile
 from pathlib import Path
+
+from workbench.errors import InputError
 
 __all__ = ["main"]
 
@@ -21,8 +29,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
-class UsageError(ValueError):
-    """A user's mistake in the arguments: reported as one line, exit code 2."""
+#: Modules that each add one subcommand (see the module docstring).
+COMMAND_MODULES = ()
 
 
 def _positive_float(name: str):
@@ -81,6 +89,10 @@ def _build_parser() -> argparse.ArgumentParser:
                                description="Run the paper's experiments under PID and adaptive control and print "
                                            "the results beside the paper's numbers.")
     demo.add_argument("--summary-json", type=Path, metavar="FILE", help="write every run's summary as JSON")
+    simulate.set_defaults(run=_run_simulate)
+    demo.set_defaults(run=_run_demo)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(commands)
     return parser
 
 
@@ -88,7 +100,7 @@ def _write_atomically(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder, then rename."""
     path = path.resolve()
     if not path.parent.is_dir():
-        raise UsageError(f"--summary-json: folder {str(path.parent)!r} does not exist")
+        raise InputError(f"--summary-json: folder {str(path.parent)!r} does not exist")
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(handle, "w") as stream:
@@ -114,11 +126,11 @@ def _simulation_settings(arguments):
         at = 4.4 if arguments.disturbance_at is None else arguments.disturbance_at
         effects.append(Effect("step_disturbance", {"F_N": arguments.disturbance_force, "t_s": at}, axis="x"))
     elif arguments.disturbance_at is not None:
-        raise UsageError("--disturbance-at needs --disturbance-force")
+        raise InputError("--disturbance-at needs --disturbance-force")
     controllers = None
     if arguments.rho is not None:
         if not 0.0 < arguments.rho <= 1.0:
-            raise UsageError(f"--rho must be in (0, 1], got {arguments.rho!r}")
+            raise InputError(f"--rho must be in (0, 1], got {arguments.rho!r}")
         import dataclasses
 
         from workbench.parameters import default_controllers
@@ -159,10 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = _build_parser()
     arguments = parser.parse_args(argv)
     try:
-        if arguments.command == "simulate":
-            return _run_simulate(arguments)
-        return _run_demo(arguments)
-    except (UsageError, ValueError, TypeError) as error:
+        return arguments.run(arguments)
+    except (ValueError, TypeError) as error:
         print(f"workbench {arguments.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as error:

@@ -1,0 +1,420 @@
+"""Write recordings to MCAP: protobuf channels, whole blocks of messages at once, chunks flushed by time.
+
+The records other than messages (header, schemas, channels, chunk frames, indexes, metadata,
+attachments, summary, footer) are built by the ``mcap`` library's record classes. The message records
+inside the chunks, and their message indexes, are built as numpy structured arrays
+(:mod:`loggers.message_layout`): the per-message ``Writer.add_message`` path is the bottleneck at
+10 kHz (``benchmarks/bench_mcap.py`` measures both).
+
+Message index records are left out: they are optional, uncompressed, and 16 bytes a message would
+make the file a third larger; readers find the messages through the chunk indexes of the summary.
+
+Crash safety: every chunk holds one channel's messages from one window of ``flush_interval_ns`` of
+recorded time. A window is written, and handed to the operating system, as soon as any channel
+records a message past its end, so when the writing process dies, every message older than the flush
+interval is already in the file. The file is written under ``<path>.part`` and renamed on
+:meth:`McapWriter.close`; after a crash, ``workbench recover`` salvages the ``.part`` file.
+"""
+from __future__ import annotations
+
+import json
+import os
+import zlib
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from loggers.message_layout import (EVENT_TOPIC, MESSAGE_RECORD_HEADER_BYTES, event_schema, expected_tag,
+                                    loop_schema, message_record_dtype)
+from workbench.errors import InputError
+
+__all__ = ["McapWriter", "write_recording", "DEFAULT_FLUSH_INTERVAL_NS", "PART_SUFFIX"]
+
+DEFAULT_FLUSH_INTERVAL_NS = 500_000_000
+PART_SUFFIX = ".part"
+PROFILE = ""
+
+
+@dataclass
+class _LoopChannel:
+    """A registered fixed-layout channel and its messages waiting for their window to close."""
+
+    channel_id: int
+    topic: str
+    signals: tuple
+    record_dtype: np.dtype
+    record_template: np.ndarray
+    next_sequence: int = 0
+    last_time_ns: int = -1
+    pending_time: list = field(default_factory=list)
+    pending_values: list = field(default_factory=list)
+
+
+@dataclass
+class _EventChannel:
+    channel_id: int
+    message_class: type
+    next_sequence: int = 0
+    pending: list = field(default_factory=list)  # (t_ns, bytes)
+
+
+def part_path(path: Path) -> Path:
+    """Where a file being written to ``path`` lives until it is complete."""
+    return path.with_name(path.name + PART_SUFFIX)
+
+
+class McapWriter:
+    """Streams channels of float64 signals and events into one MCAP file.
+
+    Parameters
+    ----------
+    path
+        The finished file; until :meth:`close` the data goes to ``<path>.part``.
+    flush_interval_ns
+        Width of a chunk's window of recorded time, in ns; also the most recorded time that can be
+        lost when the writer is killed.
+    compression_level
+        zstd level of the chunks.
+    """
+
+    def __init__(self, path, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS, compression_level: int = 3,
+                 library: str = "") -> None:
+        import zstandard
+        from mcap.records import Header
+        from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC
+
+        if not (isinstance(flush_interval_ns, int) and flush_interval_ns > 0):
+            raise ValueError(f"flush_interval_ns must be a positive integer, got {flush_interval_ns!r}")
+        self.path = Path(path)
+        if not self.path.parent.is_dir():
+            raise InputError(f"output folder {str(self.path.parent)!r} does not exist")
+        self.part = part_path(self.path)
+        self._flush_interval_ns = flush_interval_ns
+        self._compressor = zstandard.ZstdCompressor(level=compression_level)
+        self._stream = open(self.part, "wb")
+        self._schemas = {}
+        self._channels = {}
+        self._loops = {}
+        self._events = None
+        self._chunk_indexes = []
+        self._metadata_indexes = []
+        self._attachment_indexes = []
+        self._message_counts = defaultdict(int)
+        self._start_ns = None
+        self._end_ns = 0
+        self._latest_ns = -1
+        self._closed = False
+        self._stream.write(MCAP0_MAGIC)
+        self._write_records([Header(profile=PROFILE, library=library or f"lsrm-motion-workbench, {LIBRARY_IDENTIFIER}")])
+
+    # registration --------------------------------------------------------------------------------
+    def add_channel(self, topic: str, signals, units, *, metadata=None) -> int:
+        """Register a channel of float64 ``signals`` (``axis/quantity`` names) on ``topic``; returns its id.
+
+        ``units`` maps each signal to its unit; they go into the channel metadata as ``units`` (JSON,
+        by quantity) with any extra ``metadata`` (str -> str).
+        """
+        signals = tuple(signals)
+        if topic in {channel.topic for channel in self._channels.values()}:
+            raise ValueError(f"topic {topic!r} is registered twice")
+        missing = [signal for signal in signals if signal not in units]
+        if missing:
+            raise ValueError(f"topic {topic!r}: no unit for {', '.join(missing)}")
+        schema = loop_schema(topic, signals)
+        schema_id = self._add_schema(schema)
+        channel_metadata = {"units": json.dumps({quantity: units[signal] for quantity, signal in zip(schema.fields, signals)})}
+        channel_metadata.update({str(key): str(value) for key, value in (metadata or {}).items()})
+        channel_id = self._add_channel(topic, schema_id, channel_metadata)
+        record_dtype = message_record_dtype(len(signals))
+        template = np.zeros((), dtype=record_dtype)
+        template["opcode"] = 0x05
+        template["length"] = record_dtype.itemsize - 9
+        template["channel_id"] = channel_id
+        for number in range(1, len(signals) + 1):
+            template[f"tag{number}"] = expected_tag(number)
+        self._loops[channel_id] = _LoopChannel(channel_id, topic, signals, record_dtype, template)
+        return channel_id
+
+    def _add_schema(self, schema) -> int:
+        from mcap.records import Schema
+
+        schema_id = len(self._schemas) + 1
+        record = Schema(id=schema_id, name=schema.name, encoding="protobuf", data=schema.data)
+        self._schemas[schema_id] = record
+        self._write_records([record])
+        return schema_id
+
+    def _add_channel(self, topic: str, schema_id: int, metadata: dict) -> int:
+        from mcap.records import Channel
+
+        channel_id = len(self._channels) + 1
+        record = Channel(id=channel_id, topic=topic, message_encoding="protobuf", schema_id=schema_id, metadata=metadata)
+        self._channels[channel_id] = record
+        self._write_records([record])
+        return channel_id
+
+    # data ------------------------------------------------------------------------------------------
+    def write_block(self, channel_id: int, t_ns: np.ndarray, values: np.ndarray) -> None:
+        """Append N messages: ``t_ns`` (N,) int64 log times, non-decreasing; ``values`` (N, signals) float64."""
+        channel = self._loops.get(channel_id)
+        if channel is None:
+            raise ValueError(f"no loop channel with id {channel_id}")
+        t_ns = np.asarray(t_ns)
+        values = np.asarray(values, dtype=np.float64)
+        if t_ns.dtype.kind not in "iu" or t_ns.ndim != 1:
+            raise TypeError(f"{channel.topic}: t_ns must be a 1-D integer array, got {t_ns.dtype} {t_ns.shape}")
+        if values.shape != (t_ns.size, len(channel.signals)):
+            raise ValueError(f"{channel.topic}: values must have shape {(t_ns.size, len(channel.signals))}, got {values.shape}")
+        if t_ns.size == 0:
+            return
+        t_ns = t_ns.astype(np.int64)
+        if t_ns[0] < max(channel.last_time_ns, 0) or np.any(np.diff(t_ns) < 0):
+            raise ValueError(f"{channel.topic}: times must be >= 0 and non-decreasing")
+        channel.last_time_ns = int(t_ns[-1])
+        channel.pending_time.append(t_ns)
+        channel.pending_values.append(values)
+        self._advance(int(t_ns[-1]))
+
+    def write_event(self, t_ns: int, axis: str, kind: str, detail: str = "") -> None:
+        """Record one event (mode switch, guard trip, gap) at ``t_ns`` on the ``events`` topic."""
+        events = self._event_channel()
+        message = events.message_class(axis=axis, kind=kind, detail=detail)
+        events.pending.append((int(t_ns), message.SerializeToString()))
+        self._advance(int(t_ns))
+
+    def _event_channel(self) -> _EventChannel:
+        if self._events is None:
+            from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+            schema = event_schema()
+            files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+            pool = descriptor_pool.DescriptorPool()
+            for proto in files.file:
+                pool.Add(proto)
+            message_class = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            channel_id = self._add_channel(EVENT_TOPIC, self._add_schema(schema), {})
+            self._events = _EventChannel(channel_id, message_class)
+        return self._events
+
+    def add_metadata(self, name: str, data) -> None:
+        """A metadata record ``name``; each value is stored as JSON text."""
+        from mcap.records import Metadata, MetadataIndex
+
+        encoded = {str(key): json.dumps(value) for key, value in data.items()}
+        record = Metadata(name=name, metadata=encoded)
+        offset = self._stream.tell()
+        length = self._write_records([record])
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time_ns: int = 0) -> None:
+        """An attachment (for example the run configuration) stored whole in the file."""
+        from mcap.records import Attachment, AttachmentIndex
+
+        record = Attachment(log_time=log_time_ns, create_time=log_time_ns, name=name, media_type=media_type, data=data)
+        offset = self._stream.tell()
+        length = self._write_records([record])
+        self._attachment_indexes.append(AttachmentIndex(offset=offset, length=length, log_time=log_time_ns,
+                                                        create_time=log_time_ns, data_size=len(data), name=name,
+                                                        media_type=media_type))
+
+    # windows and chunks ----------------------------------------------------------------------------
+    def _advance(self, t_ns: int) -> None:
+        """Write every window that closed now that the recording reached ``t_ns``."""
+        self._latest_ns = max(self._latest_ns, t_ns)
+        closed_before = (self._latest_ns // self._flush_interval_ns) * self._flush_interval_ns
+        wrote = False
+        for channel in self._loops.values():
+            wrote |= self._flush_loop(channel, closed_before)
+        if self._events is not None:
+            wrote |= self._flush_events(closed_before)
+        if wrote:
+            self._stream.flush()
+
+    def _flush_loop(self, channel: _LoopChannel, closed_before: int | None) -> bool:
+        """Write ``channel``'s pending messages older than ``closed_before`` (all if None), one chunk a window."""
+        if not channel.pending_time:
+            return False
+        t_ns = np.concatenate(channel.pending_time) if len(channel.pending_time) > 1 else channel.pending_time[0]
+        if closed_before is not None and t_ns[0] >= closed_before:
+            return False
+        values = np.concatenate(channel.pending_values) if len(channel.pending_values) > 1 else channel.pending_values[0]
+        end = t_ns.size if closed_before is None else int(np.searchsorted(t_ns, closed_before, side="left"))
+        windows = t_ns[:end] // self._flush_interval_ns
+        starts = np.flatnonzero(np.r_[True, windows[1:] != windows[:-1]])
+        for start, stop in zip(starts, np.r_[starts[1:], end]):
+            self._write_loop_chunk(channel, t_ns[start:stop], values[start:stop])
+        channel.pending_time = [t_ns[end:]] if end < t_ns.size else []
+        channel.pending_values = [values[end:]] if end < t_ns.size else []
+        return True
+
+    def _write_loop_chunk(self, channel: _LoopChannel, t_ns: np.ndarray, values: np.ndarray) -> None:
+        count = t_ns.size
+        records = np.empty(count, dtype=channel.record_dtype)
+        records[...] = channel.record_template
+        records["sequence"] = np.arange(channel.next_sequence, channel.next_sequence + count, dtype=np.uint32)
+        records["log_time"] = t_ns
+        records["publish_time"] = t_ns
+        for number in range(1, values.shape[1] + 1):
+            records[f"v{number}"] = values[:, number - 1]
+        channel.next_sequence += count
+        self._write_chunk(channel.channel_id, records.tobytes(), t_ns)
+
+    def _flush_events(self, closed_before: int | None) -> bool:
+        events = self._events
+        ready = [item for item in events.pending if closed_before is None or item[0] < closed_before]
+        if not ready:
+            return False
+        events.pending = [item for item in events.pending if not (closed_before is None or item[0] < closed_before)]
+        ready.sort(key=lambda item: item[0])
+        windows = [t // self._flush_interval_ns for t, _ in ready]
+        start = 0
+        for index in range(1, len(ready) + 1):
+            if index == len(ready) or windows[index] != windows[start]:
+                self._write_event_chunk(ready[start:index])
+                start = index
+        return True
+
+    def _write_event_chunk(self, items: list) -> None:
+        import struct
+
+        events = self._events
+        parts = []
+        for t_ns, data in items:
+            record = struct.pack("<BQHIQQ", 0x05, MESSAGE_RECORD_HEADER_BYTES - 9 + len(data), events.channel_id,
+                                 events.next_sequence, t_ns, t_ns) + data
+            events.next_sequence += 1
+            parts.append(record)
+        self._write_chunk(events.channel_id, b"".join(parts), np.array([t for t, _ in items], dtype=np.int64))
+
+    def _write_chunk(self, channel_id: int, records: bytes, t_ns: np.ndarray) -> None:
+        """One compressed chunk of ``channel_id``'s message ``records`` (log times ``t_ns``)."""
+        from mcap.records import Chunk, ChunkIndex
+
+        compressed = self._compressor.compress(records)
+        start, end = int(t_ns[0]), int(t_ns[-1])
+        chunk = Chunk(compression="zstd", data=compressed, message_start_time=start, message_end_time=end,
+                      uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records))
+        chunk_offset = self._stream.tell()
+        chunk_length = self._write_records([chunk])
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset, chunk_length=chunk_length,
+            message_index_offsets={}, message_index_length=0, compression="zstd",
+            compressed_size=len(compressed), uncompressed_size=len(records)))
+        self._message_counts[channel_id] += t_ns.size
+        self._start_ns = start if self._start_ns is None else min(self._start_ns, start)
+        self._end_ns = max(self._end_ns, end)
+
+    def _write_records(self, records) -> int:
+        """Serialize ``records`` with the mcap library and append them; returns the bytes written."""
+        from mcap.data_stream import RecordBuilder
+
+        builder = RecordBuilder()
+        for record in records:
+            record.write(builder)
+        data = builder.end()
+        self._stream.write(data)
+        return len(data)
+
+    # the end ---------------------------------------------------------------------------------------
+    def close(self) -> Path:
+        """Write what is pending, the summary and the footer; rename ``.part`` to the path; returns it."""
+        from mcap.data_stream import RecordBuilder
+        from mcap.opcode import Opcode
+        from mcap.records import DataEnd, Footer, Statistics, SummaryOffset
+        from mcap.writer import MCAP0_MAGIC
+        import struct
+
+        if self._closed:
+            return self.path
+        for channel in self._loops.values():
+            self._flush_loop(channel, None)
+        if self._events is not None:
+            self._flush_events(None)
+        self._write_records([DataEnd(data_section_crc=0)])
+        summary_start = self._stream.tell()
+        builder = RecordBuilder()
+        offsets = []
+        statistics = Statistics(
+            message_count=sum(self._message_counts.values()), schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start_ns or 0, message_end_time=self._end_ns,
+            channel_message_counts=dict(self._message_counts))
+        for opcode, group in ((Opcode.SCHEMA, self._schemas.values()), (Opcode.CHANNEL, self._channels.values()),
+                              (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                              (Opcode.ATTACHMENT_INDEX, self._attachment_indexes),
+                              (Opcode.METADATA_INDEX, self._metadata_indexes)):
+            group_start = builder.count
+            for record in group:
+                record.write(builder)
+            if builder.count > group_start:
+                offsets.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + group_start,
+                                             group_length=builder.count - group_start))
+        summary_offset_start = summary_start + builder.count
+        for record in offsets:
+            record.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
+        self._stream.write(summary)
+        self._write_records([Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
+                                    summary_crc=crc)])
+        self._stream.write(MCAP0_MAGIC)
+        self._stream.close()
+        os.replace(self.part, self.path)
+        self._closed = True
+        return self.path
+
+    def abort(self) -> None:
+        """Stop and delete the ``.part`` file."""
+        if not self._closed:
+            self._stream.close()
+            self.part.unlink(missing_ok=True)
+            self._closed = True
+
+    def __enter__(self) -> "McapWriter":
+        return self
+
+    def __exit__(self, kind, value, traceback) -> None:
+        if kind is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_recording(recording, path, *, attachments=(), flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS) -> Path:
+    """Write a :class:`~workbench.recording.Recording` to ``path`` (through ``<path>.part``).
+
+    Channels become topics, events the ``events`` topic, ``recording.metadata`` the metadata record
+    ``run`` (one JSON value per key); ``attachments`` are ``(name, media_type, data)``. Windows of
+    recorded time are written in time order across channels, as a live recording would be.
+    """
+    with McapWriter(path, flush_interval_ns=flush_interval_ns) as writer:
+        if recording.metadata:
+            writer.add_metadata("run", recording.metadata)
+        for name, media_type, data in attachments:
+            writer.add_attachment(name, media_type, data)
+        blocks = []
+        for channel in recording.channels.values():
+            signals = list(channel.signals)
+            channel_id = writer.add_channel(channel.name, signals, channel.units)
+            values = np.column_stack([np.asarray(channel.signals[s], dtype=np.float64) for s in signals]) \
+                if channel.t_ns.size else np.empty((0, len(signals)))
+            blocks.append((channel_id, channel.t_ns, values))
+        end = max((int(t[-1]) for _, t, _ in blocks if t.size), default=0)
+        events = sorted(recording.events, key=lambda event: event.t_ns)
+        event_index = 0
+        for window_end in range(flush_interval_ns, end + 2 * flush_interval_ns, flush_interval_ns):
+            while event_index < len(events) and events[event_index].t_ns < window_end:
+                event = events[event_index]
+                writer.write_event(event.t_ns, event.axis, event.kind, event.detail)
+                event_index += 1
+            for channel_id, t_ns, values in blocks:
+                lo, hi = np.searchsorted(t_ns, [window_end - flush_interval_ns, window_end], side="left")
+                if hi > lo:
+                    writer.write_block(channel_id, t_ns[lo:hi], values[lo:hi])
+        for event in events[event_index:]:
+            writer.write_event(event.t_ns, event.axis, event.kind, event.detail)
+    return Path(path)
