@@ -22,7 +22,8 @@ from loggers.message_layout import (EVENT_SCHEMA_NAME, MESSAGE_RECORD_HEADER_BYT
 from workbench.errors import InputError
 from workbench.recording import Channel, Event, Recording
 
-__all__ = ["read_recording", "read_dataframes", "scan", "FileScan", "MAGIC", "RUN_METADATA"]
+__all__ = ["read_recording", "read_dataframes", "recording_from_scan", "scan", "channel_arrays", "decode_events", "FileScan", "MAGIC", "RUN_METADATA",
+           "SCAN_MODES"]
 
 MAGIC = b"\x89MCAP0\r\n"
 RUN_METADATA = "run"
@@ -164,6 +165,42 @@ class _Decoder:
             self.record(opcode, memoryview(records)[offset + 9:end])
             offset = end
 
+    def salvage_chunk(self, body) -> None:
+        """The complete, well-formed message records at the start of a cut-off chunk record."""
+        try:
+            compression, _, _, _, at = _chunk_header(body)
+        except Exception:  # noqa: BLE001 - the header itself is cut off: nothing to salvage
+            return
+        if compression == "zstd":
+            records = _partial_zstd(body[at:])
+        elif compression == "":
+            records = bytes(body[at:])
+        else:
+            return
+        offset = 0
+        while offset + 9 <= len(records):
+            opcode, length = _RECORD_HEAD.unpack_from(records, offset)
+            end = offset + 9 + length
+            if end > len(records) or opcode not in _KNOWN_OPCODES:
+                break
+            if opcode != _OPCODE_MESSAGE or self._well_formed(memoryview(records)[offset + 9:end]):
+                self.record(opcode, memoryview(records)[offset + 9:end])
+            offset = end
+
+    def _well_formed(self, body) -> bool:
+        if len(body) < _MESSAGE_HEAD.size:
+            return False
+        (channel_id,) = struct.unpack_from("<H", body, 0)
+        channel = self.channels.get(channel_id)
+        if channel is None or channel.fields is None:
+            return channel is not None
+        dtype = message_record_dtype(len(channel.fields))
+        if len(body) + 9 != dtype.itemsize:
+            return False
+        padded = bytes(9) + bytes(body)
+        view = np.frombuffer(padded, dtype=dtype)
+        return all(view[f"tag{n}"][0] == expected_tag(n) for n in range(1, len(channel.fields) + 1))
+
     @staticmethod
     def _is_fixed_block(view, channel_id: int, dtype) -> bool:
         if not (np.all(view["opcode"] == _OPCODE_MESSAGE) and np.all(view["length"] == dtype.itemsize - 9)
@@ -189,14 +226,12 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise InputError(f"unknown chunk compression {compression!r}; accepted: zstd, lz4, none")
 
 
-def scan(path, *, strict: bool = True) -> FileScan:
-    """Walk every record of the file at ``path``.
+SCAN_MODES = ("strict", "report", "salvage")
+_KNOWN_OPCODES = set(range(0x01, 0x11))
+_RESYNC_OPCODES = (_OPCODE_CHUNK, _OPCODE_METADATA, _OPCODE_ATTACHMENT, _OPCODE_SCHEMA, _OPCODE_CHANNEL)
 
-    With ``strict`` a truncated or corrupt file raises :class:`InputError`; without, the walk stops
-    at the first damage and ``problems`` says where (``workbench info`` reports it; the recovery
-    goes further).
-    """
-    path = Path(path)
+
+def _open(path: Path):
     try:
         with open(path, "rb") as stream:
             size = stream.seek(0, 2)
@@ -205,50 +240,144 @@ def scan(path, *, strict: bool = True) -> FileScan:
         raise InputError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise InputError(f"{path}: is a folder, not an MCAP file") from None
+    except PermissionError:
+        raise InputError(f"{path}: not readable (permission denied)") from None
+    return data
+
+
+def _chunk_header(body):
+    """``(compression, uncompressed_size, crc, compressed_size, data offset)`` of a chunk record's body."""
+    _, _, uncompressed_size, crc = struct.unpack_from("<QQQI", body, 0)
+    compression, at = _read_string(body, 28)
+    (compressed_size,) = struct.unpack_from("<Q", body, at)
+    return compression, uncompressed_size, crc, compressed_size, at + 8
+
+
+def _chunk_parts(body):
+    """``(compression, uncompressed_size, crc, compressed bytes)`` of a chunk record's body."""
+    compression, uncompressed_size, crc, compressed_size, at = _chunk_header(body)
+    compressed = body[at:at + compressed_size]
+    if len(compressed) != compressed_size:
+        raise ValueError("its data runs past the record")
+    return compression, uncompressed_size, crc, compressed
+
+
+def _partial_zstd(compressed) -> bytes:
+    """Whatever a cut-off zstd stream decodes to before it ends or breaks."""
+    import zstandard
+
+    decompressor = zstandard.ZstdDecompressor().decompressobj()
+    output = []
+    step = 1 << 16
+    for start in range(0, len(compressed), step):
+        try:
+            output.append(decompressor.decompress(bytes(compressed[start:start + step])))
+        except zstandard.ZstdError:
+            break
+    return b"".join(output)
+
+
+def _resync(data, offset: int) -> int:
+    """The next offset after ``offset`` where a record that parses begins, or the file's end."""
+    candidates = [data.find(bytes([opcode]), offset + 1) for opcode in _RESYNC_OPCODES]
+    while True:
+        candidates = [c for c in candidates if c != -1]
+        if not candidates:
+            return len(data)
+        at = min(candidates)
+        if at + 9 <= len(data):
+            opcode, length = _RECORD_HEAD.unpack_from(data, at)
+            if at + 9 + length <= len(data) and _parses(opcode, memoryview(data)[at + 9:at + 9 + length]):
+                return at
+        candidates = [data.find(bytes([data[c]]), c + 1) if c == at else c for c in candidates]
+
+
+def _parses(opcode: int, body) -> bool:
+    try:
+        if opcode == _OPCODE_CHUNK:
+            compression, size, crc, compressed = _chunk_parts(body)
+            return crc != 0 and zlib.crc32(_decompress(compression, compressed, size)) == crc
+        if opcode == _OPCODE_SCHEMA:
+            _schema(body)
+        elif opcode == _OPCODE_CHANNEL:
+            _channel(body)
+        elif opcode == _OPCODE_METADATA:
+            _, at = _read_string(body, 0)
+            _, at = _read_map(body, at)
+            return at == len(body)
+        elif opcode == _OPCODE_ATTACHMENT:
+            _, at = _read_string(body, 16)
+            _, at = _read_string(body, at)
+        return True
+    except Exception:  # noqa: BLE001 - anything that does not parse is not a record start
+        return False
+
+
+def scan(path, *, mode: str = "strict") -> FileScan:
+    """Walk every record of the MCAP file at ``path``.
+
+    ``mode``: ``"strict"`` raises :class:`InputError` at the first damage; ``"report"`` stops there
+    and says where in ``problems`` (``workbench info``); ``"salvage"`` goes on (``workbench
+    recover``): it keeps the complete messages of a cut-off chunk, drops a chunk whose CRC fails, and
+    resumes at the next record that parses.
+    """
+    if mode not in SCAN_MODES:
+        raise ValueError(f"mode must be one of {SCAN_MODES}, got {mode!r}")
+    path = Path(path)
+    data = _open(path)
     if bytes(data[:8]) != MAGIC:
-        raise InputError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
+        if mode != "salvage" or len(data) < 8:
+            raise InputError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
     decoder = _Decoder()
     problems = []
     chunk_count = 0
     complete = False
     offset = 8
     while offset < len(data):
-        if offset + 9 > len(data):
-            problems.append(f"truncated: the file ends inside a record header at byte {offset}")
-            break
-        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+        damaged = None
+        opcode, length = _RECORD_HEAD.unpack_from(data, offset) if offset + 9 <= len(data) else (None, 0)
         end = offset + 9 + length
-        if end > len(data):
-            problems.append(f"truncated: a record (opcode 0x{opcode:02x}) at byte {offset} needs {length} bytes, "
-                            f"the file ends after {len(data) - offset - 9}")
+        if opcode is None:
+            damaged = f"truncated: the file ends inside a record header at byte {offset}"
+        elif opcode not in _KNOWN_OPCODES:
+            damaged = f"corrupt: unknown record opcode 0x{opcode:02x} at byte {offset}"
+        elif end > len(data):
+            damaged = (f"truncated: a record (opcode 0x{opcode:02x}) at byte {offset} needs {length} bytes, "
+                       f"the file ends {len(data) - offset - 9} bytes after its header")
+            if mode == "salvage" and opcode == _OPCODE_CHUNK:
+                decoder.salvage_chunk(memoryview(data)[offset + 9:])
+        else:
+            body = memoryview(data)[offset + 9:end]
+            try:
+                if opcode == _OPCODE_CHUNK:
+                    compression, size, crc, compressed = _chunk_parts(body)
+                    records = _decompress(compression, compressed, size)
+                    if crc != 0 and zlib.crc32(records) != crc:
+                        raise ValueError("its CRC does not match")
+                    decoder.chunk_records(records)
+                    chunk_count += 1
+                elif opcode == _OPCODE_FOOTER:
+                    complete = bytes(data[end:end + 8]) == MAGIC and end + 8 == len(data)
+                    if not complete:
+                        problems.append("the footer is not followed by the closing magic bytes")
+                    break
+                else:
+                    decoder.record(opcode, body)
+            except InputError:
+                raise
+            except Exception as error:  # noqa: BLE001 - any failure to parse is damage at this offset
+                damaged = f"corrupt: record (opcode 0x{opcode:02x}) at byte {offset}: {error}"
+        if damaged is None:
+            offset = end
+            continue
+        problems.append(damaged)
+        if mode != "salvage":
             break
-        body = memoryview(data)[offset + 9:end]
-        try:
-            if opcode == _OPCODE_CHUNK:
-                start, stop, uncompressed_size, crc = struct.unpack_from("<QQQI", body, 0)
-                compression, at = _read_string(body, 28)
-                (compressed_size,) = struct.unpack_from("<Q", body, at)
-                records = _decompress(compression, body[at + 8:at + 8 + compressed_size], uncompressed_size)
-                if crc != 0 and zlib.crc32(records) != crc:
-                    raise ValueError("its CRC does not match")
-                decoder.chunk_records(records)
-                chunk_count += 1
-            elif opcode == _OPCODE_FOOTER:
-                complete = bytes(data[end:end + 8]) == MAGIC and end + 8 == len(data)
-                if not complete:
-                    problems.append("the footer is not followed by the closing magic bytes")
-                break
-            else:
-                decoder.record(opcode, body)
-        except InputError:
-            raise
-        except Exception as error:  # noqa: BLE001 - any failure to parse is damage at this offset
-            problems.append(f"corrupt: record (opcode 0x{opcode:02x}) at byte {offset}: {error}")
-            break
-        offset = end
+        offset = _resync(data, offset)
     else:
-        problems.append("truncated: the file ends without a footer")
-    if strict and problems:
+        if not complete:
+            problems.append("truncated: the file ends without a footer")
+    if mode == "strict" and problems:
         raise InputError(f"{path}: {problems[0]}; `workbench recover` salvages the complete messages")
     return FileScan(decoder.channels, decoder.metadata, decoder.attachments, problems, chunk_count, complete)
 
@@ -298,7 +427,8 @@ def _is_repeated(field_descriptor) -> bool:
     return getattr(field_descriptor, "is_repeated", None) or field_descriptor.label == 3
 
 
-def _events(channel: ChannelMessages) -> list:
+def decode_events(channel: ChannelMessages) -> list:
+    """The :class:`Event` list of an ``events`` channel, in time order."""
     message_class = _message_class(channel.schema_name, channel.schema_data)
     events = [Event(t_ns=int(t), axis=m.axis, kind=m.kind, detail=m.detail)
               for t, m in ((t, message_class.FromString(p)) for t, p in channel.raw)]
@@ -324,7 +454,7 @@ def recording_from_scan(found: FileScan) -> Recording:
     channels, events, skipped = {}, [], []
     for channel in found.channels.values():
         if channel.schema_name == EVENT_SCHEMA_NAME:
-            events.extend(_events(channel))
+            events.extend(decode_events(channel))
             continue
         if channel.message_encoding != "protobuf" or not channel.schema_data:
             skipped.append(channel.topic)

@@ -30,11 +30,24 @@ from loggers.message_layout import (EVENT_TOPIC, MESSAGE_RECORD_HEADER_BYTES, ev
                                     loop_schema, message_record_dtype)
 from workbench.errors import InputError
 
-__all__ = ["McapWriter", "write_recording", "DEFAULT_FLUSH_INTERVAL_NS", "PART_SUFFIX"]
+__all__ = ["McapWriter", "write_recording", "write_in_time_order", "software_version", "DEFAULT_FLUSH_INTERVAL_NS", "PART_SUFFIX",
+           "SOFTWARE_METADATA"]
 
 DEFAULT_FLUSH_INTERVAL_NS = 500_000_000
 PART_SUFFIX = ".part"
 PROFILE = ""
+SOFTWARE = "lsrm-motion-workbench"
+SOFTWARE_METADATA = "software"
+
+
+def software_version() -> str:
+    """The installed version of this project."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(SOFTWARE)
+    except PackageNotFoundError:
+        return "unknown"
 
 
 @dataclass
@@ -53,9 +66,10 @@ class _LoopChannel:
 
 
 @dataclass
-class _EventChannel:
+class _RawChannel:
+    """A channel whose messages arrive encoded (events, or a channel copied from another file)."""
+
     channel_id: int
-    message_class: type
     next_sequence: int = 0
     pending: list = field(default_factory=list)  # (t_ns, bytes)
 
@@ -90,14 +104,18 @@ class McapWriter:
         self.path = Path(path)
         if not self.path.parent.is_dir():
             raise InputError(f"output folder {str(self.path.parent)!r} does not exist")
+        if self.path.is_dir():
+            raise InputError(f"output {str(self.path)!r} is a folder; give a file name such as run.mcap")
         self.part = part_path(self.path)
-        self._flush_interval_ns = flush_interval_ns
+        self.flush_interval_ns = flush_interval_ns
         self._compressor = zstandard.ZstdCompressor(level=compression_level)
         self._stream = open(self.part, "wb")
         self._schemas = {}
         self._channels = {}
         self._loops = {}
-        self._events = None
+        self._raws = {}
+        self._event_channel_id = None
+        self._event_class = None
         self._chunk_indexes = []
         self._metadata_indexes = []
         self._attachment_indexes = []
@@ -106,8 +124,9 @@ class McapWriter:
         self._end_ns = 0
         self._latest_ns = -1
         self._closed = False
-        self._stream.write(MCAP0_MAGIC)
-        self._write_records([Header(profile=PROFILE, library=library or f"lsrm-motion-workbench, {LIBRARY_IDENTIFIER}")])
+        self._stream.write(MCAP0_MAGIC)  # handed over with the header record below
+        self._write_records([Header(profile=PROFILE, library=library or f"{SOFTWARE} {software_version()}, {LIBRARY_IDENTIFIER}")])
+        self.add_metadata(SOFTWARE_METADATA, {"name": SOFTWARE, "version": software_version()})
 
     # registration --------------------------------------------------------------------------------
     def add_channel(self, topic: str, signals, units, *, metadata=None) -> int:
@@ -123,7 +142,7 @@ class McapWriter:
         if missing:
             raise ValueError(f"topic {topic!r}: no unit for {', '.join(missing)}")
         schema = loop_schema(topic, signals)
-        schema_id = self._add_schema(schema)
+        schema_id = self._add_schema(schema.name, schema.data)
         channel_metadata = {"units": json.dumps({quantity: units[signal] for quantity, signal in zip(schema.fields, signals)})}
         channel_metadata.update({str(key): str(value) for key, value in (metadata or {}).items()})
         channel_id = self._add_channel(topic, schema_id, channel_metadata)
@@ -137,20 +156,36 @@ class McapWriter:
         self._loops[channel_id] = _LoopChannel(channel_id, topic, signals, record_dtype, template)
         return channel_id
 
-    def _add_schema(self, schema) -> int:
+    def add_raw_channel(self, topic: str, *, message_encoding: str, schema_name: str, schema_encoding: str,
+                        schema_data: bytes, metadata=None) -> int:
+        """Register a channel whose messages are written already encoded (:meth:`write_raw`)."""
+        if topic in {channel.topic for channel in self._channels.values()}:
+            raise ValueError(f"topic {topic!r} is registered twice")
+        schema_id = self._add_schema(schema_name, schema_data, encoding=schema_encoding) if schema_encoding else 0
+        channel_id = self._add_channel(topic, schema_id, dict(metadata or {}), message_encoding=message_encoding)
+        self._raws[channel_id] = _RawChannel(channel_id)
+        return channel_id
+
+    def write_raw(self, channel_id: int, t_ns: int, data: bytes) -> None:
+        """Append one encoded message at log time ``t_ns``."""
+        self._raws[channel_id].pending.append((int(t_ns), bytes(data)))
+        self._advance(int(t_ns))
+
+    def _add_schema(self, name: str, data: bytes, *, encoding: str = "protobuf") -> int:
         from mcap.records import Schema
 
         schema_id = len(self._schemas) + 1
-        record = Schema(id=schema_id, name=schema.name, encoding="protobuf", data=schema.data)
+        record = Schema(id=schema_id, name=name, encoding=encoding, data=data)
         self._schemas[schema_id] = record
         self._write_records([record])
         return schema_id
 
-    def _add_channel(self, topic: str, schema_id: int, metadata: dict) -> int:
+    def _add_channel(self, topic: str, schema_id: int, metadata: dict, *, message_encoding: str = "protobuf") -> int:
         from mcap.records import Channel
 
         channel_id = len(self._channels) + 1
-        record = Channel(id=channel_id, topic=topic, message_encoding="protobuf", schema_id=schema_id, metadata=metadata)
+        record = Channel(id=channel_id, topic=topic, message_encoding=message_encoding, schema_id=schema_id,
+                         metadata=metadata)
         self._channels[channel_id] = record
         self._write_records([record])
         return channel_id
@@ -179,30 +214,25 @@ class McapWriter:
 
     def write_event(self, t_ns: int, axis: str, kind: str, detail: str = "") -> None:
         """Record one event (mode switch, guard trip, gap) at ``t_ns`` on the ``events`` topic."""
-        events = self._event_channel()
-        message = events.message_class(axis=axis, kind=kind, detail=detail)
-        events.pending.append((int(t_ns), message.SerializeToString()))
-        self._advance(int(t_ns))
-
-    def _event_channel(self) -> _EventChannel:
-        if self._events is None:
+        if self._event_channel_id is None:
             from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
             schema = event_schema()
-            files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
             pool = descriptor_pool.DescriptorPool()
-            for proto in files.file:
+            for proto in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
                 pool.Add(proto)
-            message_class = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
-            channel_id = self._add_channel(EVENT_TOPIC, self._add_schema(schema), {})
-            self._events = _EventChannel(channel_id, message_class)
-        return self._events
+            self._event_class = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+            self._event_channel_id = self.add_raw_channel(EVENT_TOPIC, message_encoding="protobuf", schema_name=schema.name,
+                                                          schema_encoding="protobuf", schema_data=schema.data)
+        message = self._event_class(axis=axis, kind=kind, detail=detail)
+        self.write_raw(self._event_channel_id, t_ns, message.SerializeToString())
 
-    def add_metadata(self, name: str, data) -> None:
-        """A metadata record ``name``; each value is stored as JSON text."""
+    def add_metadata(self, name: str, data, *, encode: bool = True) -> None:
+        """A metadata record ``name``; each value is stored as JSON text (``encode=False``: ``data``
+        is already str -> str, as read from a file)."""
         from mcap.records import Metadata, MetadataIndex
 
-        encoded = {str(key): json.dumps(value) for key, value in data.items()}
+        encoded = {str(key): json.dumps(value) if encode else str(value) for key, value in data.items()}
         record = Metadata(name=name, metadata=encoded)
         offset = self._stream.tell()
         length = self._write_records([record])
@@ -223,37 +253,33 @@ class McapWriter:
     def _advance(self, t_ns: int) -> None:
         """Write every window that closed now that the recording reached ``t_ns``."""
         self._latest_ns = max(self._latest_ns, t_ns)
-        closed_before = (self._latest_ns // self._flush_interval_ns) * self._flush_interval_ns
-        wrote = False
+        closed_before = (self._latest_ns // self.flush_interval_ns) * self.flush_interval_ns
         for channel in self._loops.values():
-            wrote |= self._flush_loop(channel, closed_before)
-        if self._events is not None:
-            wrote |= self._flush_events(closed_before)
-        if wrote:
-            self._stream.flush()
+            self._flush_loop(channel, closed_before)
+        for channel in self._raws.values():
+            self._flush_raw(channel, closed_before)
 
-    def _flush_loop(self, channel: _LoopChannel, closed_before: int | None) -> bool:
+    def _flush_loop(self, channel: _LoopChannel, closed_before: int | None) -> None:
         """Write ``channel``'s pending messages older than ``closed_before`` (all if None), one chunk a window."""
         if not channel.pending_time:
-            return False
+            return
         t_ns = np.concatenate(channel.pending_time) if len(channel.pending_time) > 1 else channel.pending_time[0]
         if closed_before is not None and t_ns[0] >= closed_before:
-            return False
+            return
         values = np.concatenate(channel.pending_values) if len(channel.pending_values) > 1 else channel.pending_values[0]
         end = t_ns.size if closed_before is None else int(np.searchsorted(t_ns, closed_before, side="left"))
-        windows = t_ns[:end] // self._flush_interval_ns
+        windows = t_ns[:end] // self.flush_interval_ns
         starts = np.flatnonzero(np.r_[True, windows[1:] != windows[:-1]])
         for start, stop in zip(starts, np.r_[starts[1:], end]):
             self._write_loop_chunk(channel, t_ns[start:stop], values[start:stop])
         channel.pending_time = [t_ns[end:]] if end < t_ns.size else []
         channel.pending_values = [values[end:]] if end < t_ns.size else []
-        return True
 
     def _write_loop_chunk(self, channel: _LoopChannel, t_ns: np.ndarray, values: np.ndarray) -> None:
         count = t_ns.size
         records = np.empty(count, dtype=channel.record_dtype)
         records[...] = channel.record_template
-        records["sequence"] = np.arange(channel.next_sequence, channel.next_sequence + count, dtype=np.uint32)
+        records["sequence"] = np.arange(channel.next_sequence, channel.next_sequence + count, dtype=np.uint64).astype(np.uint32)
         records["log_time"] = t_ns
         records["publish_time"] = t_ns
         for number in range(1, values.shape[1] + 1):
@@ -261,32 +287,28 @@ class McapWriter:
         channel.next_sequence += count
         self._write_chunk(channel.channel_id, records.tobytes(), t_ns)
 
-    def _flush_events(self, closed_before: int | None) -> bool:
-        events = self._events
-        ready = [item for item in events.pending if closed_before is None or item[0] < closed_before]
+    def _flush_raw(self, channel: _RawChannel, closed_before: int | None) -> None:
+        ready = [item for item in channel.pending if closed_before is None or item[0] < closed_before]
         if not ready:
-            return False
-        events.pending = [item for item in events.pending if not (closed_before is None or item[0] < closed_before)]
+            return
+        channel.pending = [item for item in channel.pending if not (closed_before is None or item[0] < closed_before)]
         ready.sort(key=lambda item: item[0])
-        windows = [t // self._flush_interval_ns for t, _ in ready]
+        windows = [t // self.flush_interval_ns for t, _ in ready]
         start = 0
         for index in range(1, len(ready) + 1):
             if index == len(ready) or windows[index] != windows[start]:
-                self._write_event_chunk(ready[start:index])
+                self._write_raw_chunk(channel, ready[start:index])
                 start = index
-        return True
 
-    def _write_event_chunk(self, items: list) -> None:
+    def _write_raw_chunk(self, channel: _RawChannel, items: list) -> None:
         import struct
 
-        events = self._events
         parts = []
         for t_ns, data in items:
-            record = struct.pack("<BQHIQQ", 0x05, MESSAGE_RECORD_HEADER_BYTES - 9 + len(data), events.channel_id,
-                                 events.next_sequence, t_ns, t_ns) + data
-            events.next_sequence += 1
-            parts.append(record)
-        self._write_chunk(events.channel_id, b"".join(parts), np.array([t for t, _ in items], dtype=np.int64))
+            parts.append(struct.pack("<BQHIQQ", 0x05, MESSAGE_RECORD_HEADER_BYTES - 9 + len(data), channel.channel_id,
+                                     channel.next_sequence & 0xFFFFFFFF, t_ns, t_ns) + data)
+            channel.next_sequence += 1
+        self._write_chunk(channel.channel_id, b"".join(parts), np.array([t for t, _ in items], dtype=np.int64))
 
     def _write_chunk(self, channel_id: int, records: bytes, t_ns: np.ndarray) -> None:
         """One compressed chunk of ``channel_id``'s message ``records`` (log times ``t_ns``)."""
@@ -307,7 +329,8 @@ class McapWriter:
         self._end_ns = max(self._end_ns, end)
 
     def _write_records(self, records) -> int:
-        """Serialize ``records`` with the mcap library and append them; returns the bytes written."""
+        """Serialize ``records`` with the mcap library, append them and hand them to the operating
+        system (so a killed process leaves them in the file); returns the bytes written."""
         from mcap.data_stream import RecordBuilder
 
         builder = RecordBuilder()
@@ -315,6 +338,7 @@ class McapWriter:
             record.write(builder)
         data = builder.end()
         self._stream.write(data)
+        self._stream.flush()
         return len(data)
 
     # the end ---------------------------------------------------------------------------------------
@@ -330,8 +354,8 @@ class McapWriter:
             return self.path
         for channel in self._loops.values():
             self._flush_loop(channel, None)
-        if self._events is not None:
-            self._flush_events(None)
+        for channel in self._raws.values():
+            self._flush_raw(channel, None)
         self._write_records([DataEnd(data_section_crc=0)])
         summary_start = self._stream.tell()
         builder = RecordBuilder()
@@ -384,37 +408,59 @@ class McapWriter:
             self.abort()
 
 
-def write_recording(recording, path, *, attachments=(), flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS) -> Path:
+def write_recording(recording, path, *, metadata_records=None, attachments=(),
+                    flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS) -> Path:
     """Write a :class:`~workbench.recording.Recording` to ``path`` (through ``<path>.part``).
 
     Channels become topics, events the ``events`` topic, ``recording.metadata`` the metadata record
-    ``run`` (one JSON value per key); ``attachments`` are ``(name, media_type, data)``. Windows of
-    recorded time are written in time order across channels, as a live recording would be.
+    ``run`` (one JSON value per key), ``metadata_records`` (name -> mapping) more metadata records;
+    ``attachments`` are ``(name, media_type, data)``. Windows of recorded time are written in time
+    order across channels, as a live recording would be.
     """
     with McapWriter(path, flush_interval_ns=flush_interval_ns) as writer:
         if recording.metadata:
             writer.add_metadata("run", recording.metadata)
+        for name, record in (metadata_records or {}).items():
+            writer.add_metadata(name, record)
         for name, media_type, data in attachments:
             writer.add_attachment(name, media_type, data)
-        blocks = []
+        streams = []
         for channel in recording.channels.values():
             signals = list(channel.signals)
             channel_id = writer.add_channel(channel.name, signals, channel.units)
             values = np.column_stack([np.asarray(channel.signals[s], dtype=np.float64) for s in signals]) \
                 if channel.t_ns.size else np.empty((0, len(signals)))
-            blocks.append((channel_id, channel.t_ns, values))
-        end = max((int(t[-1]) for _, t, _ in blocks if t.size), default=0)
+            streams.append(("block", channel_id, channel.t_ns, values))
         events = sorted(recording.events, key=lambda event: event.t_ns)
-        event_index = 0
-        for window_end in range(flush_interval_ns, end + 2 * flush_interval_ns, flush_interval_ns):
-            while event_index < len(events) and events[event_index].t_ns < window_end:
-                event = events[event_index]
-                writer.write_event(event.t_ns, event.axis, event.kind, event.detail)
-                event_index += 1
-            for channel_id, t_ns, values in blocks:
-                lo, hi = np.searchsorted(t_ns, [window_end - flush_interval_ns, window_end], side="left")
-                if hi > lo:
-                    writer.write_block(channel_id, t_ns[lo:hi], values[lo:hi])
-        for event in events[event_index:]:
-            writer.write_event(event.t_ns, event.axis, event.kind, event.detail)
+        streams.append(("event", None, np.array([e.t_ns for e in events], dtype=np.int64), events))
+        write_in_time_order(writer, streams)
     return Path(path)
+
+
+def write_in_time_order(writer: McapWriter, streams: list) -> None:
+    """Feed ``streams`` to ``writer`` one flush window at a time, so chunks come in time order.
+
+    Each stream is ``(kind, channel_id, t_ns (N,) int64 sorted, payload)``: kind ``"block"`` with
+    payload (N, signals) float64, ``"raw"`` with N encoded messages, ``"event"`` with N events.
+    """
+    window = writer.flush_interval_ns
+    positions = [0] * len(streams)
+    while True:
+        waiting = [int(t[i]) for (_, _, t, _), i in zip(streams, positions) if i < t.size]
+        if not waiting:
+            return
+        window_end = (min(waiting) // window + 1) * window  # the next window holding a message
+        for number, (kind, channel_id, t_ns, payload) in enumerate(streams):
+            lo = positions[number]
+            hi = int(np.searchsorted(t_ns, window_end, side="left"))
+            if hi <= lo:
+                continue
+            positions[number] = hi
+            if kind == "block":
+                writer.write_block(channel_id, t_ns[lo:hi], payload[lo:hi])
+            elif kind == "raw":
+                for index in range(lo, hi):
+                    writer.write_raw(channel_id, int(t_ns[index]), payload[index])
+            else:
+                for event in payload[lo:hi]:
+                    writer.write_event(event.t_ns, event.axis, event.kind, event.detail)

@@ -58,7 +58,7 @@ def test_model_file_effects_reach_the_simulation(tmp_path):
     assert [(e.name, e.axis, e.parameters) for e in settings.effects] == [("load_force", "x", {"F_N": 3.0})]
 
 
-@pytest.mark.parametrize("command", [[], ["simulate"], ["demo"]])
+@pytest.mark.parametrize("command", [[], ["simulate"], ["demo"], ["info"], ["export"], ["recover"]])
 def test_help_on_every_command(command):
     result = _run(*command, "--help")
     assert result.returncode == 0 and "usage" in result.stdout
@@ -72,8 +72,16 @@ def test_workbench_imports_no_io_library():
 
 def test_demo_prints_the_results_table(tmp_path):
     target = tmp_path / "demo.json"
-    result = _run("demo", "--summary-json", str(target))
+    folder = tmp_path / "runs"
+    result = _run("demo", "--summary-json", str(target), "-o", str(folder))
     assert result.returncode == 0, result.stderr
     assert "square, adaptive" in result.stdout and "speed step" in result.stdout
     runs = json.loads(target.read_text())
     assert {run["run"] for run in runs} >= {"square, adaptive", "square, PID", "speed step"}
+    from loggers.mcap_reader import read_recording
+    from workbench.demo import run_name
+
+    files = sorted(folder.iterdir())
+    assert [f.name for f in files] == sorted(f"{run_name(run['run'])}.mcap" for run in runs)
+    square = read_recording(folder / "square-adaptive.mcap")
+    assert square.metadata["summary"] == next(run["summary"] for run in runs if run["run"] == "square, adaptive")

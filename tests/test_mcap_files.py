@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from loggers.mcap_reader import read_dataframes, read_recording
-from loggers.mcap_writer import McapWriter, write_recording
+from loggers.mcap_writer import McapWriter, software_version, write_recording
 from workbench.recording import Channel, Event, Recording
 from workbench.simulation import SimulationSettings, simulate
 
@@ -49,7 +49,9 @@ def assert_same_recording(expected: Recording, actual: Recording) -> None:
 def test_simulation_round_trip_is_bit_exact(simulated, simulated_file):
     back = read_recording(simulated_file)
     assert_same_recording(simulated, back)
+    software = back.metadata.pop("software")
     assert back.metadata == simulated.metadata
+    assert software == {"name": "lsrm-motion-workbench", "version": software_version()} and software["version"][0].isdigit()
 
 
 def test_dataframes_have_integer_time_and_axis_quantity_columns(simulated, simulated_file):
@@ -116,7 +118,7 @@ def test_independent_reader_decodes_with_the_schemas_in_the_file(simulated, simu
             if channel.topic in decoded:
                 decoded[channel.topic].append(proto)
                 times[channel.topic].append(message.log_time)
-        assert [m.name for m in reader.iter_metadata()] == ["run"]
+        assert [m.name for m in reader.iter_metadata()] == ["software", "run"]
         assert [a.name for a in reader.iter_attachments()] == ["run-config.json"]
     for name, channel in simulated.channels.items():
         assert np.array_equal(np.array(times[name], dtype=np.int64), channel.t_ns)

@@ -30,7 +30,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 #: Modules that each add one subcommand (see the module docstring).
-COMMAND_MODULES = ()
+COMMAND_MODULES = (
+    "loggers.file_commands",
+    "loggers.lab_import",
+)
 
 
 def _positive_float(name: str):
@@ -84,11 +87,16 @@ def _build_parser() -> argparse.ArgumentParser:
                           help="RLS forgetting factor of both axes, in (0, 1] (default 0.99)")
     simulate.add_argument("--seed", type=int, default=0, help="random seed (noise, PRBS); same seed, same result")
     simulate.add_argument("--summary-json", type=Path, metavar="FILE", help="write the summary numbers as JSON")
+    simulate.add_argument("-o", "--output", type=Path, metavar="RUN.mcap",
+                          help="write every loop signal, the events, the summary and the configuration to an MCAP file")
 
     demo = commands.add_parser("demo", help="simulate the paper's experiments and print the results table",
                                description="Run the paper's experiments under PID and adaptive control and print "
                                            "the results beside the paper's numbers.")
     demo.add_argument("--summary-json", type=Path, metavar="FILE", help="write every run's summary as JSON")
+    demo.add_argument("-o", "--output", type=Path, default=Path("demo-runs"), metavar="DIR",
+                      help="folder for one MCAP recording per run (default: demo-runs; created if missing)")
+    demo.add_argument("--no-files", action="store_true", help="print the table only, write no recordings")
     simulate.set_defaults(run=_run_simulate)
     demo.set_defaults(run=_run_demo)
     for name in COMMAND_MODULES:
@@ -149,8 +157,15 @@ def _run_simulate(arguments) -> int:
     from workbench.simulation import simulate
 
     settings, table, controllers = _simulation_settings(arguments)
-    summary = summarize(simulate(settings, table=table, controllers=controllers))
+    if arguments.output is not None and not arguments.output.resolve().parent.is_dir():
+        raise InputError(f"--output: folder {str(arguments.output.resolve().parent)!r} does not exist")
+    recording = simulate(settings, table=table, controllers=controllers)
+    summary = summarize(recording)
     text = json.dumps(summary, indent=2)
+    if arguments.output is not None:
+        from loggers.run_files import write_run
+
+        write_run(recording, summary, arguments.output, command=["workbench", *arguments.argv])
     if arguments.summary_json is not None:
         _write_atomically(arguments.summary_json, text + "\n")
     print(text)
@@ -160,7 +175,20 @@ def _run_simulate(arguments) -> int:
 def _run_demo(arguments) -> int:
     from workbench.demo import run_demo
 
-    results = run_demo()
+    write = None
+    if not arguments.no_files:
+        from loggers.run_files import write_run
+
+        folder = arguments.output
+        if not folder.resolve().parent.is_dir():
+            raise InputError(f"--output: folder {str(folder.resolve().parent)!r} does not exist")
+        folder.mkdir(exist_ok=True)
+
+        def write(name, recording, summary):
+            write_run(recording, summary, folder / f"{name}.mcap", command=["workbench", *arguments.argv])
+    results = run_demo(write=write)
+    if write is not None:
+        print(f"recordings: {folder}/ ({len(results)} MCAP files)")
     if arguments.summary_json is not None:
         _write_atomically(arguments.summary_json, json.dumps(results, indent=2) + "\n")
     return 0
@@ -170,6 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``workbench`` command; returns the exit code."""
     parser = _build_parser()
     arguments = parser.parse_args(argv)
+    arguments.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return arguments.run(arguments)
     except (ValueError, TypeError) as error:

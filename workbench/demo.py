@@ -1,13 +1,15 @@
 """``workbench demo``: the paper's experiments under PID and adaptive control, beside the paper's numbers."""
 from __future__ import annotations
 
+import re
+
 from tqdm import tqdm
 
 from workbench.effects import Effect
 from workbench.metrics import summarize
 from workbench.simulation import SimulationSettings, simulate
 
-__all__ = ["DEMO_RUNS", "run_demo", "format_table"]
+__all__ = ["DEMO_RUNS", "run_demo", "run_name", "format_table"]
 
 DISTURBANCE = Effect("step_disturbance", {"F_N": 15.0, "t_s": 4.4}, axis="x")
 
@@ -53,10 +55,23 @@ def format_table(results: list) -> str:
     return "\n".join(lines)
 
 
-def run_demo() -> list:
-    """Simulate every demo run, print the table, return ``[{"run", "summary", "paper"}]``."""
+def run_name(label: str) -> str:
+    """A file-name form of a run's label: ``"s-curve + 15 N, PID"`` -> ``"s-curve-15-n-pid"``."""
+    return re.sub(r"[^a-z0-9.]+", "-", label.lower()).strip("-")
+
+
+def run_demo(*, write=None) -> list:
+    """Simulate every demo run, print the table, return ``[{"run", "summary", "paper"}]``.
+
+    ``write(name, recording, summary)``, if given, is called for each run (the command line writes an
+    MCAP file; this package does no I/O).
+    """
     results = []
     for label, settings, paper in tqdm(DEMO_RUNS, desc="simulating", unit="run"):
-        results.append((label, summarize(simulate(settings)), paper))
+        recording = simulate(settings)
+        summary = summarize(recording)
+        if write is not None:
+            write(run_name(label), recording, summary)
+        results.append((label, summary, paper))
     print(format_table(results))
     return [{"run": label, "summary": summary, "paper": paper} for label, summary, paper in results]
