@@ -35,7 +35,7 @@ _MESSAGE_HEAD = struct.Struct("<HIQQ")
 
 @dataclass
 class ChannelMessages:
-    """One channel's messages as found: decoded blocks (``t_ns`` (N,), values (N, k)) and raw messages."""
+    """One channel's messages as found: decoded blocks (``t_ns`` (N,), columns (k, N)) and raw messages."""
 
     channel_id: int
     topic: str
@@ -149,10 +149,10 @@ class _Decoder:
                 if length + 9 == dtype.itemsize and len(records) % dtype.itemsize == 0:
                     view = np.frombuffer(records, dtype=dtype)
                     if self._is_fixed_block(view, channel_id, dtype):
-                        values = np.empty((view.size, len(channel.fields)))
+                        columns = np.empty((len(channel.fields), view.size))
                         for number in range(1, len(channel.fields) + 1):
-                            values[:, number - 1] = view[f"v{number}"]
-                        channel.blocks.append((view["log_time"].astype(np.int64), values))
+                            columns[number - 1] = view[f"v{number}"]
+                        channel.blocks.append((view["log_time"].astype(np.int64), columns))
                         return
         offset = 0
         while offset < len(records):
@@ -396,7 +396,7 @@ _NUMERIC_FIELD_TYPES = {1, 2, 3, 4, 5, 6, 7, 8, 13, 15, 16, 17, 18}  # floats, i
 
 
 def channel_arrays(channel: ChannelMessages):
-    """``(t_ns (N,) int64, quantities, values (N, k) float64)`` of a channel, in log-time order."""
+    """``(t_ns (N,) int64, quantities, columns (k, N) float64)`` of a channel, in log-time order."""
     times = [t for t, _ in channel.blocks]
     values = [v for _, v in channel.blocks]
     quantities = channel.fields
@@ -405,22 +405,22 @@ def channel_arrays(channel: ChannelMessages):
         if quantities is None:
             quantities = tuple(f.name for f in message_class.DESCRIPTOR.fields
                                if f.type in _NUMERIC_FIELD_TYPES and not _is_repeated(f))
-        decoded = np.empty((len(channel.raw), len(quantities)))
+        decoded = np.empty((len(quantities), len(channel.raw)))
         for row, (_, payload) in enumerate(channel.raw):
             message = message_class.FromString(payload)
-            decoded[row] = [float(getattr(message, name)) for name in quantities]
+            decoded[:, row] = [float(getattr(message, name)) for name in quantities]
         times.append(np.array([t for t, _ in channel.raw], dtype=np.int64))
         values.append(decoded)
     if quantities is None:
         quantities = ()
     if not times:
-        return np.empty(0, dtype=np.int64), quantities, np.empty((0, len(quantities)))
+        return np.empty(0, dtype=np.int64), quantities, np.empty((len(quantities), 0))
     t_ns = np.concatenate(times)
-    stacked = np.concatenate(values)
+    columns = np.concatenate(values, axis=1)
     if np.any(np.diff(t_ns) < 0):
         order = np.argsort(t_ns, kind="stable")
-        t_ns, stacked = t_ns[order], stacked[order]
-    return t_ns, quantities, stacked
+        t_ns, columns = t_ns[order], columns[:, order]
+    return t_ns, quantities, columns
 
 
 def _is_repeated(field_descriptor) -> bool:
@@ -467,7 +467,7 @@ def recording_from_scan(found: FileScan) -> Recording:
             units = {}
         names = [f"{axis}/{quantity}" for quantity in quantities]
         channels[channel.topic] = Channel(
-            channel.topic, t_ns, {name: values[:, i].copy() for i, name in enumerate(names)},
+            channel.topic, t_ns, {name: values[i] for i, name in enumerate(names)},
             {name: str(units.get(quantity, "")) for name, quantity in zip(names, quantities)})
     metadata = _decode_metadata(found.metadata)
     if skipped:

@@ -35,6 +35,8 @@ __all__ = ["McapWriter", "write_recording", "write_in_time_order", "software_ver
 
 DEFAULT_FLUSH_INTERVAL_NS = 500_000_000
 PART_SUFFIX = ".part"
+#: windows that write_in_time_order feeds at once (their chunks are compressed in parallel)
+WINDOWS_PER_STEP = 8
 PROFILE = ""
 SOFTWARE = "lsrm-motion-workbench"
 SOFTWARE_METADATA = "software"
@@ -61,8 +63,7 @@ class _LoopChannel:
     record_template: np.ndarray
     next_sequence: int = 0
     last_time_ns: int = -1
-    pending_time: list = field(default_factory=list)
-    pending_values: list = field(default_factory=list)
+    pending: list = field(default_factory=list)  # (t_ns (n,), [signal (n,), ...]) blocks, oldest first
 
 
 @dataclass
@@ -90,12 +91,11 @@ class McapWriter:
         Width of a chunk's window of recorded time, in ns; also the most recorded time that can be
         lost when the writer is killed.
     compression_level
-        zstd level of the chunks.
+        zstd level of the chunks (1: on these signals both smaller and faster than the default 3).
     """
 
-    def __init__(self, path, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS, compression_level: int = 3,
+    def __init__(self, path, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS, compression_level: int = 1,
                  library: str = "") -> None:
-        import zstandard
         from mcap.records import Header
         from mcap.writer import LIBRARY_IDENTIFIER, MCAP0_MAGIC
 
@@ -108,7 +108,8 @@ class McapWriter:
             raise InputError(f"output {str(self.path)!r} is a folder; give a file name such as run.mcap")
         self.part = part_path(self.path)
         self.flush_interval_ns = flush_interval_ns
-        self._compressor = zstandard.ZstdCompressor(level=compression_level)
+        self._compression_level = compression_level
+        self._pool = None
         self._stream = open(self.part, "wb")
         self._schemas = {}
         self._channels = {}
@@ -168,8 +169,13 @@ class McapWriter:
 
     def write_raw(self, channel_id: int, t_ns: int, data: bytes) -> None:
         """Append one encoded message at log time ``t_ns``."""
+        self._advance(self._queue_raw(channel_id, t_ns, data))
+
+    def _queue_raw(self, channel_id: int, t_ns: int, data: bytes) -> int:
+        if int(t_ns) < 0:
+            raise ValueError(f"log times must be >= 0, got {t_ns}")
         self._raws[channel_id].pending.append((int(t_ns), bytes(data)))
-        self._advance(int(t_ns))
+        return int(t_ns)
 
     def _add_schema(self, name: str, data: bytes, *, encoding: str = "protobuf") -> int:
         from mcap.records import Schema
@@ -191,41 +197,59 @@ class McapWriter:
         return channel_id
 
     # data ------------------------------------------------------------------------------------------
-    def write_block(self, channel_id: int, t_ns: np.ndarray, values: np.ndarray) -> None:
-        """Append N messages: ``t_ns`` (N,) int64 log times, non-decreasing; ``values`` (N, signals) float64."""
+    def write_block(self, channel_id: int, t_ns: np.ndarray, values) -> None:
+        """Append N messages: ``t_ns`` (N,) integer log times in ns, non-decreasing; ``values`` (N, signals)
+        float64, or one (N,) array per signal in the channel's order. The data are copied."""
+        latest = self._queue_block(channel_id, t_ns, values)
+        if latest is not None:
+            self._advance(latest)
+
+    def _queue_block(self, channel_id: int, t_ns: np.ndarray, values) -> int | None:
+        """Validate and queue a block without writing anything; returns its last log time."""
         channel = self._loops.get(channel_id)
         if channel is None:
             raise ValueError(f"no loop channel with id {channel_id}")
         t_ns = np.asarray(t_ns)
-        values = np.asarray(values, dtype=np.float64)
         if t_ns.dtype.kind not in "iu" or t_ns.ndim != 1:
             raise TypeError(f"{channel.topic}: t_ns must be a 1-D integer array, got {t_ns.dtype} {t_ns.shape}")
-        if values.shape != (t_ns.size, len(channel.signals)):
-            raise ValueError(f"{channel.topic}: values must have shape {(t_ns.size, len(channel.signals))}, got {values.shape}")
+        if isinstance(values, np.ndarray):
+            if values.shape != (t_ns.size, len(channel.signals)):
+                raise ValueError(f"{channel.topic}: values must have shape {(t_ns.size, len(channel.signals))}, "
+                                 f"got {values.shape}")
+            columns = [np.array(values[:, k], dtype=np.float64) for k in range(values.shape[1])]
+        else:
+            columns = [np.array(column, dtype=np.float64) for column in values]
+            if len(columns) != len(channel.signals) or any(c.shape != t_ns.shape for c in columns):
+                raise ValueError(f"{channel.topic}: give {len(channel.signals)} signals of shape {t_ns.shape}")
         if t_ns.size == 0:
-            return
+            return None
         t_ns = t_ns.astype(np.int64)
         if t_ns[0] < max(channel.last_time_ns, 0) or np.any(np.diff(t_ns) < 0):
             raise ValueError(f"{channel.topic}: times must be >= 0 and non-decreasing")
         channel.last_time_ns = int(t_ns[-1])
-        channel.pending_time.append(t_ns)
-        channel.pending_values.append(values)
-        self._advance(int(t_ns[-1]))
+        channel.pending.append((t_ns, columns))
+        return channel.last_time_ns
 
     def write_event(self, t_ns: int, axis: str, kind: str, detail: str = "") -> None:
         """Record one event (mode switch, guard trip, gap) at ``t_ns`` on the ``events`` topic."""
-        if self._event_channel_id is None:
-            from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+        self._advance(self._queue_event(t_ns, axis, kind, detail))
 
-            schema = event_schema()
-            pool = descriptor_pool.DescriptorPool()
-            for proto in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
-                pool.Add(proto)
-            self._event_class = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
-            self._event_channel_id = self.add_raw_channel(EVENT_TOPIC, message_encoding="protobuf", schema_name=schema.name,
-                                                          schema_encoding="protobuf", schema_data=schema.data)
+    def _register_events(self) -> None:
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+        schema = event_schema()
+        pool = descriptor_pool.DescriptorPool()
+        for proto in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+            pool.Add(proto)
+        self._event_class = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+        self._event_channel_id = self.add_raw_channel(EVENT_TOPIC, message_encoding="protobuf", schema_name=schema.name,
+                                                      schema_encoding="protobuf", schema_data=schema.data)
+
+    def _queue_event(self, t_ns: int, axis: str, kind: str, detail: str) -> int:
+        if self._event_channel_id is None:
+            self._register_events()
         message = self._event_class(axis=axis, kind=kind, detail=detail)
-        self.write_raw(self._event_channel_id, t_ns, message.SerializeToString())
+        return self._queue_raw(self._event_channel_id, t_ns, message.SerializeToString())
 
     def add_metadata(self, name: str, data, *, encode: bool = True) -> None:
         """A metadata record ``name``; each value is stored as JSON text (``encode=False``: ``data``
@@ -253,77 +277,108 @@ class McapWriter:
     def _advance(self, t_ns: int) -> None:
         """Write every window that closed now that the recording reached ``t_ns``."""
         self._latest_ns = max(self._latest_ns, t_ns)
-        closed_before = (self._latest_ns // self.flush_interval_ns) * self.flush_interval_ns
-        for channel in self._loops.values():
-            self._flush_loop(channel, closed_before)
-        for channel in self._raws.values():
-            self._flush_raw(channel, closed_before)
+        self._write_closed((self._latest_ns // self.flush_interval_ns) * self.flush_interval_ns)
 
-    def _flush_loop(self, channel: _LoopChannel, closed_before: int | None) -> None:
-        """Write ``channel``'s pending messages older than ``closed_before`` (all if None), one chunk a window."""
-        if not channel.pending_time:
+    def _write_closed(self, closed_before: int | None) -> None:
+        """Write every pending message older than ``closed_before`` (all if None), one chunk a window
+        and channel, in time order. Each chunk's records are built here while the previous ones are
+        compressed in worker threads (zstd and zlib release the GIL)."""
+        jobs = []
+        for channel in self._loops.values():
+            jobs += self._loop_chunks(channel, closed_before)
+        for channel in self._raws.values():
+            jobs += self._raw_chunks(channel, closed_before)
+        if not jobs:
             return
-        t_ns = np.concatenate(channel.pending_time) if len(channel.pending_time) > 1 else channel.pending_time[0]
-        if closed_before is not None and t_ns[0] >= closed_before:
-            return
-        values = np.concatenate(channel.pending_values) if len(channel.pending_values) > 1 else channel.pending_values[0]
+        jobs.sort(key=lambda job: (int(job[1][0]) // self.flush_interval_ns, job[0].channel_id))
+        pool = self._compression_pool()
+        started = []
+        for channel, t_ns, payload in jobs:
+            records = self._loop_records(channel, t_ns, payload) if isinstance(channel, _LoopChannel) else payload
+            started.append((channel.channel_id, records, t_ns, pool.submit(self._compress, records)))
+        for channel_id, records, t_ns, compressing in started:
+            compressed, crc = compressing.result()
+            self._write_chunk(channel_id, records, compressed, crc, t_ns)
+
+    def _compress(self, records) -> tuple:
+        """``(zstd bytes, CRC-32)`` of a chunk's records; runs in a worker thread."""
+        import zstandard
+
+        return zstandard.ZstdCompressor(level=self._compression_level).compress(records), zlib.crc32(records)
+
+    def _compression_pool(self):
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+        return self._pool
+
+    def _loop_chunks(self, channel: _LoopChannel, closed_before: int | None) -> list:
+        """``(channel, t_ns, columns)`` of each closed window of ``channel``, taken off pending."""
+        if not channel.pending or (closed_before is not None and channel.pending[0][0][0] >= closed_before):
+            return []
+        if len(channel.pending) > 1:
+            t_ns = np.concatenate([t for t, _ in channel.pending])
+            columns = [np.concatenate(parts) for parts in zip(*(c for _, c in channel.pending))]
+        else:
+            t_ns, columns = channel.pending[0]
         end = t_ns.size if closed_before is None else int(np.searchsorted(t_ns, closed_before, side="left"))
         windows = t_ns[:end] // self.flush_interval_ns
         starts = np.flatnonzero(np.r_[True, windows[1:] != windows[:-1]])
-        for start, stop in zip(starts, np.r_[starts[1:], end]):
-            self._write_loop_chunk(channel, t_ns[start:stop], values[start:stop])
-        channel.pending_time = [t_ns[end:]] if end < t_ns.size else []
-        channel.pending_values = [values[end:]] if end < t_ns.size else []
+        chunks = [(channel, t_ns[a:b], [c[a:b] for c in columns]) for a, b in zip(starts, np.r_[starts[1:], end])]
+        channel.pending = [(t_ns[end:], [c[end:] for c in columns])] if end < t_ns.size else []
+        return chunks
 
-    def _write_loop_chunk(self, channel: _LoopChannel, t_ns: np.ndarray, values: np.ndarray) -> None:
+    def _loop_records(self, channel: _LoopChannel, t_ns: np.ndarray, columns: list) -> np.ndarray:
+        """The MCAP message records of N messages, as one structured array."""
         count = t_ns.size
         records = np.empty(count, dtype=channel.record_dtype)
         records[...] = channel.record_template
         records["sequence"] = np.arange(channel.next_sequence, channel.next_sequence + count, dtype=np.uint64).astype(np.uint32)
         records["log_time"] = t_ns
         records["publish_time"] = t_ns
-        for number in range(1, values.shape[1] + 1):
-            records[f"v{number}"] = values[:, number - 1]
+        for number, column in enumerate(columns, start=1):
+            records[f"v{number}"] = column
         channel.next_sequence += count
-        self._write_chunk(channel.channel_id, records.tobytes(), t_ns)
+        return records
 
-    def _flush_raw(self, channel: _RawChannel, closed_before: int | None) -> None:
-        ready = [item for item in channel.pending if closed_before is None or item[0] < closed_before]
-        if not ready:
-            return
-        channel.pending = [item for item in channel.pending if not (closed_before is None or item[0] < closed_before)]
-        ready.sort(key=lambda item: item[0])
-        windows = [t // self.flush_interval_ns for t, _ in ready]
-        start = 0
-        for index in range(1, len(ready) + 1):
-            if index == len(ready) or windows[index] != windows[start]:
-                self._write_raw_chunk(channel, ready[start:index])
-                start = index
-
-    def _write_raw_chunk(self, channel: _RawChannel, items: list) -> None:
+    def _raw_chunks(self, channel: _RawChannel, closed_before: int | None) -> list:
+        """``(channel, message records, t_ns)`` of each closed window of a raw channel."""
         import struct
 
-        parts = []
-        for t_ns, data in items:
-            parts.append(struct.pack("<BQHIQQ", 0x05, MESSAGE_RECORD_HEADER_BYTES - 9 + len(data), channel.channel_id,
-                                     channel.next_sequence & 0xFFFFFFFF, t_ns, t_ns) + data)
-            channel.next_sequence += 1
-        self._write_chunk(channel.channel_id, b"".join(parts), np.array([t for t, _ in items], dtype=np.int64))
+        ready = sorted((item for item in channel.pending if closed_before is None or item[0] < closed_before),
+                       key=lambda item: item[0])
+        if not ready:
+            return []
+        channel.pending = [item for item in channel.pending if not (closed_before is None or item[0] < closed_before)]
+        chunks, start = [], 0
+        windows = [t // self.flush_interval_ns for t, _ in ready]
+        for index in range(1, len(ready) + 1):
+            if index == len(ready) or windows[index] != windows[start]:
+                parts = []
+                for t_ns, data in ready[start:index]:
+                    parts.append(struct.pack("<BQHIQQ", 0x05, MESSAGE_RECORD_HEADER_BYTES - 9 + len(data),
+                                             channel.channel_id, channel.next_sequence & 0xFFFFFFFF, t_ns, t_ns) + data)
+                    channel.next_sequence += 1
+                chunks.append((channel, np.array([t for t, _ in ready[start:index]], dtype=np.int64), b"".join(parts)))
+                start = index
+        return chunks
 
-    def _write_chunk(self, channel_id: int, records: bytes, t_ns: np.ndarray) -> None:
-        """One compressed chunk of ``channel_id``'s message ``records`` (log times ``t_ns``)."""
+    def _write_chunk(self, channel_id: int, records, compressed: bytes, crc: int, t_ns: np.ndarray) -> None:
+        """One chunk record of ``channel_id``'s message ``records`` (log times ``t_ns``): zstd
+        ``compressed``, CRC-32 ``crc``."""
         from mcap.records import Chunk, ChunkIndex
 
-        compressed = self._compressor.compress(records)
         start, end = int(t_ns[0]), int(t_ns[-1])
+        size = records.nbytes if isinstance(records, np.ndarray) else len(records)
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=start, message_end_time=end,
-                      uncompressed_crc=zlib.crc32(records), uncompressed_size=len(records))
+                      uncompressed_crc=crc, uncompressed_size=size)
         chunk_offset = self._stream.tell()
         chunk_length = self._write_records([chunk])
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset, chunk_length=chunk_length,
             message_index_offsets={}, message_index_length=0, compression="zstd",
-            compressed_size=len(compressed), uncompressed_size=len(records)))
+            compressed_size=len(compressed), uncompressed_size=size))
         self._message_counts[channel_id] += t_ns.size
         self._start_ns = start if self._start_ns is None else min(self._start_ns, start)
         self._end_ns = max(self._end_ns, end)
@@ -352,10 +407,9 @@ class McapWriter:
 
         if self._closed:
             return self.path
-        for channel in self._loops.values():
-            self._flush_loop(channel, None)
-        for channel in self._raws.values():
-            self._flush_raw(channel, None)
+        self._write_closed(None)
+        if self._pool is not None:
+            self._pool.shutdown()
         self._write_records([DataEnd(data_section_crc=0)])
         summary_start = self._stream.tell()
         builder = RecordBuilder()
@@ -394,6 +448,8 @@ class McapWriter:
     def abort(self) -> None:
         """Stop and delete the ``.part`` file."""
         if not self._closed:
+            if self._pool is not None:
+                self._pool.shutdown(cancel_futures=True)
             self._stream.close()
             self.part.unlink(missing_ok=True)
             self._closed = True
@@ -428,9 +484,7 @@ def write_recording(recording, path, *, metadata_records=None, attachments=(),
         for channel in recording.channels.values():
             signals = list(channel.signals)
             channel_id = writer.add_channel(channel.name, signals, channel.units)
-            values = np.column_stack([np.asarray(channel.signals[s], dtype=np.float64) for s in signals]) \
-                if channel.t_ns.size else np.empty((0, len(signals)))
-            streams.append(("block", channel_id, channel.t_ns, values))
+            streams.append(("block", channel_id, channel.t_ns, [channel.signals[s] for s in signals]))
         events = sorted(recording.events, key=lambda event: event.t_ns)
         streams.append(("event", None, np.array([e.t_ns for e in events], dtype=np.int64), events))
         write_in_time_order(writer, streams)
@@ -441,7 +495,7 @@ def write_in_time_order(writer: McapWriter, streams: list) -> None:
     """Feed ``streams`` to ``writer`` one flush window at a time, so chunks come in time order.
 
     Each stream is ``(kind, channel_id, t_ns (N,) int64 sorted, payload)``: kind ``"block"`` with
-    payload (N, signals) float64, ``"raw"`` with N encoded messages, ``"event"`` with N events.
+    payload one (N,) float64 array per signal, ``"raw"`` with N encoded messages, ``"event"`` with N events.
     """
     window = writer.flush_interval_ns
     positions = [0] * len(streams)
@@ -449,18 +503,23 @@ def write_in_time_order(writer: McapWriter, streams: list) -> None:
         waiting = [int(t[i]) for (_, _, t, _), i in zip(streams, positions) if i < t.size]
         if not waiting:
             return
-        window_end = (min(waiting) // window + 1) * window  # the next window holding a message
+        # the next WINDOWS_PER_STEP windows from the first one holding a message, queued for every
+        # stream before any is written: their chunks are compressed together and written in time order
+        window_end = (min(waiting) // window + WINDOWS_PER_STEP) * window
+        latest = 0
         for number, (kind, channel_id, t_ns, payload) in enumerate(streams):
             lo = positions[number]
             hi = int(np.searchsorted(t_ns, window_end, side="left"))
             if hi <= lo:
                 continue
             positions[number] = hi
+            latest = max(latest, int(t_ns[hi - 1]))
             if kind == "block":
-                writer.write_block(channel_id, t_ns[lo:hi], payload[lo:hi])
+                writer._queue_block(channel_id, t_ns[lo:hi], [column[lo:hi] for column in payload])
             elif kind == "raw":
                 for index in range(lo, hi):
-                    writer.write_raw(channel_id, int(t_ns[index]), payload[index])
+                    writer._queue_raw(channel_id, int(t_ns[index]), payload[index])
             else:
                 for event in payload[lo:hi]:
-                    writer.write_event(event.t_ns, event.axis, event.kind, event.detail)
+                    writer._queue_event(event.t_ns, event.axis, event.kind, event.detail)
+        writer._advance(latest)

@@ -58,7 +58,7 @@ def recover(source, target, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_N
                 channel_id = writer.add_channel(channel.topic, signals,
                                                 {s: str(units.get(q, "")) for s, q in zip(signals, quantities)},
                                                 metadata=extra)
-                streams.append(("block", channel_id, t_ns, values))
+                streams.append(("block", channel_id, t_ns, list(values)))
             else:
                 channel_id = writer.add_raw_channel(
                     channel.topic, message_encoding=channel.message_encoding, schema_name=channel.schema_name,

@@ -16,10 +16,11 @@ from loggers.mcap_reader import read_recording
 from loggers.signal_map import evaluate, parse_expression
 from workbench.cli import main
 
-REPOSITORY = Path(__file__).resolve().parents[1]
-EMPS = REPOSITORY.parent / "shared" / "datasets" / "emps"
+sys.path.insert(0, str(Path(__file__).parent))
+from shared_data import EMPS, REPOSITORY  # noqa: E402
+
 EMPS_MAP = REPOSITORY / "datasets" / "maps" / "emps.toml"
-needs_emps = pytest.mark.skipif(not (EMPS / "DATA_EMPS.mat").is_file(), reason="EMPS data not in ../shared/datasets/emps")
+needs_emps = pytest.mark.skipif(not (EMPS / "DATA_EMPS.mat").is_file(), reason=f"EMPS data not in {EMPS}")
 
 
 def _bits(values: np.ndarray) -> np.ndarray:
