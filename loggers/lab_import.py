@@ -4,8 +4,8 @@ A source file is read into named variables (:func:`read_source`); a map file (:m
 ``docs/import.md``) says which variable or expression of variables is which canonical signal, in which
 unit, and which one is the time. :func:`import_lab_export` builds the :class:`~workbench.recording.Recording`:
 one channel per axis, named after the loop its quantities belong to (``x/position_loop`` when every
-signal of the axis is a position-loop quantity, ``x/current_loop`` for current-loop quantities, else
-``x/imported``), with the source file's name and sha256 and the map in the metadata.
+signal of the axis is a position-loop quantity, ``x/current_loop`` for current-loop quantities,
+``x/adaptation`` for identifier and controller state, else ``x/imported``), with the source file's name and sha256 and the map in the metadata.
 """
 from __future__ import annotations
 
@@ -367,12 +367,14 @@ def _sha256(path: Path) -> str:
 
 
 def _channel_name(axis: str, quantities: list) -> str:
-    from workbench.simulation import CURRENT_SIGNALS, POSITION_SIGNALS
+    from workbench.simulation import ADAPTATION_SIGNALS, CURRENT_SIGNALS, POSITION_SIGNALS
 
     if all(quantity in dict(POSITION_SIGNALS) for quantity in quantities):
         return f"{axis}/position_loop"
     if all(quantity in dict(CURRENT_SIGNALS) for quantity in quantities):
         return f"{axis}/current_loop"
+    if all(quantity in dict(ADAPTATION_SIGNALS) for quantity in quantities):
+        return f"{axis}/adaptation"
     return f"{axis}/imported"
 
 

@@ -22,7 +22,7 @@ from loggers.message_layout import (EVENT_SCHEMA_NAME, MESSAGE_RECORD_HEADER_BYT
 from workbench.errors import InputError
 from workbench.recording import Channel, Event, Recording
 
-__all__ = ["read_recording", "read_dataframes", "recording_from_scan", "scan", "channel_arrays", "decode_events", "FileScan", "MAGIC", "RUN_METADATA",
+__all__ = ["read_recording", "read_dataframes", "recording_from_scan", "scan", "channel_arrays", "channel_signals", "decode_events", "FileScan", "MAGIC", "RUN_METADATA",
            "SCAN_MODES"]
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -423,6 +423,19 @@ def channel_arrays(channel: ChannelMessages):
     return t_ns, quantities, columns
 
 
+def channel_signals(channel: ChannelMessages):
+    """``(t_ns (N,), signal names, columns (k, N), {signal: unit})`` of a channel: its fields named
+    ``axis/quantity`` after the topic's first part, units from the channel metadata (``""`` if none)."""
+    t_ns, quantities, columns = channel_arrays(channel)
+    axis = channel.topic.split("/", 1)[0]
+    try:
+        units = json.loads(channel.metadata.get("units", "{}"))
+    except ValueError:
+        units = {}
+    names = [f"{axis}/{quantity}" for quantity in quantities]
+    return t_ns, names, columns, {name: str(units.get(q, "")) for name, q in zip(names, quantities)}
+
+
 def _is_repeated(field_descriptor) -> bool:
     return getattr(field_descriptor, "is_repeated", None) or field_descriptor.label == 3
 
@@ -459,16 +472,8 @@ def recording_from_scan(found: FileScan) -> Recording:
         if channel.message_encoding != "protobuf" or not channel.schema_data:
             skipped.append(channel.topic)
             continue
-        t_ns, quantities, values = channel_arrays(channel)
-        axis = channel.topic.split("/", 1)[0]
-        try:
-            units = json.loads(channel.metadata.get("units", "{}"))
-        except ValueError:
-            units = {}
-        names = [f"{axis}/{quantity}" for quantity in quantities]
-        channels[channel.topic] = Channel(
-            channel.topic, t_ns, {name: values[i] for i, name in enumerate(names)},
-            {name: str(units.get(quantity, "")) for name, quantity in zip(names, quantities)})
+        t_ns, names, columns, units = channel_signals(channel)
+        channels[channel.topic] = Channel(channel.topic, t_ns, dict(zip(names, columns)), units)
     metadata = _decode_metadata(found.metadata)
     if skipped:
         metadata["skipped_topics"] = skipped

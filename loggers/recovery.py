@@ -9,13 +9,12 @@ the damage.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from loggers.mcap_reader import channel_arrays, scan
+from loggers.mcap_reader import channel_signals, scan
 from loggers.mcap_writer import DEFAULT_FLUSH_INTERVAL_NS, SOFTWARE_METADATA, McapWriter, write_in_time_order
 
 __all__ = ["recover", "RecoveryReport"]
@@ -47,18 +46,10 @@ def recover(source, target, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_N
         streams = []
         for channel in found.channels.values():
             if channel.fields is not None:
-                t_ns, quantities, values = channel_arrays(channel)
-                axis = channel.topic.split("/", 1)[0]
-                try:
-                    units = json.loads(channel.metadata.get("units", "{}"))
-                except ValueError:
-                    units = {}
-                signals = [f"{axis}/{quantity}" for quantity in quantities]
+                t_ns, signals, columns, units = channel_signals(channel)
                 extra = {key: value for key, value in channel.metadata.items() if key != "units"}
-                channel_id = writer.add_channel(channel.topic, signals,
-                                                {s: str(units.get(q, "")) for s, q in zip(signals, quantities)},
-                                                metadata=extra)
-                streams.append(("block", channel_id, t_ns, list(values)))
+                channel_id = writer.add_channel(channel.topic, signals, units, metadata=extra)
+                streams.append(("block", channel_id, t_ns, list(columns)))
             else:
                 channel_id = writer.add_raw_channel(
                     channel.topic, message_encoding=channel.message_encoding, schema_name=channel.schema_name,

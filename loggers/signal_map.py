@@ -59,8 +59,8 @@ _FUNCTIONS = {"abs": np.abs}
 
 def canonical_units() -> dict:
     """The canonical quantities and their units, ``{quantity: unit}`` (``pos`` → ``m``), from the simulation."""
-    from workbench.simulation import CURRENT_SIGNALS, POSITION_SIGNALS
-    return dict(POSITION_SIGNALS + CURRENT_SIGNALS)
+    from workbench.simulation import ADAPTATION_SIGNALS, CURRENT_SIGNALS, POSITION_SIGNALS
+    return dict(POSITION_SIGNALS + ADAPTATION_SIGNALS + CURRENT_SIGNALS)
 
 
 @dataclass(frozen=True)

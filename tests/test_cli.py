@@ -58,7 +58,8 @@ def test_model_file_effects_reach_the_simulation(tmp_path):
     assert [(e.name, e.axis, e.parameters) for e in settings.effects] == [("load_force", "x", {"F_N": 3.0})]
 
 
-@pytest.mark.parametrize("command", [[], ["simulate"], ["demo"], ["info"], ["export"], ["recover"]])
+@pytest.mark.parametrize("command", [[], ["simulate"], ["demo"], ["info"], ["export"], ["recover"], ["import"], ["capture"],
+                                     ["capture", "udp"], ["emulate-target"]])
 def test_help_on_every_command(command):
     result = _run(*command, "--help")
     assert result.returncode == 0 and "usage" in result.stdout

@@ -41,7 +41,7 @@ def test_simulate_writes_signals_summary_and_configuration(run_file):
     summary = json.loads((run_file.parent / "summary.json").read_text())
     assert recording.metadata["summary"] == summary
     assert recording.metadata["experiment"] == "square" and recording.metadata["seed"] == 0
-    assert set(recording.channels) == {"x/position_loop", "x/current_loop", "y/position_loop", "y/current_loop"}
+    assert set(recording.channels) == {f"{axis}/{loop}" for axis in "xy" for loop in ("position_loop", "adaptation", "current_loop")}
     for key in ("x/ref", "x/pos", "x/vel", "x/force_cmd", "x/f_ref_a", "x/i_ref_b", "x/i_c", "x/v_a", "x/disturbance",
                 "x/mode", "x/a1", "x/p_33", "x/pred_error", "x/r0", "x/s2", "x/t0", "x/converged", "x/force_true"):
         assert recording.signal(key).size > 0
@@ -87,8 +87,8 @@ def test_export_writes_one_flat_table_per_channel(run_file, tmp_path, table_form
     folder = tmp_path / "tables"
     result = _run("export", str(run_file), "--format", table_format, "-o", str(folder))
     assert result.returncode == 0, result.stderr
-    assert sorted(p.name for p in folder.iterdir()) == sorted(
-        f"{name}.{table_format}" for name in ("x_position_loop", "x_current_loop", "y_position_loop", "y_current_loop", "events"))
+    tables = [f"{axis}_{loop}" for axis in "xy" for loop in ("position_loop", "adaptation", "current_loop")] + ["events"]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(f"{name}.{table_format}" for name in tables)
     reader = pd.read_csv if table_format == "csv" else pd.read_parquet
     table = reader(folder / f"x_current_loop.{table_format}")
     recording = read_recording(run_file)
@@ -130,8 +130,8 @@ def test_recover_command_reports_what_it_kept(run_file, tmp_path):
     for name, channel in fixed.channels.items():
         size = channel.t_ns.size
         assert 0 < size <= whole.channel(name).t_ns.size
-        assert np.array_equal(channel.signals[f"{name[0]}/{'pos' if 'position' in name else 'i_a'}"],
-                              whole.channel(name).signals[f"{name[0]}/{'pos' if 'position' in name else 'i_a'}"][:size])
+        for key, values in channel.signals.items():
+            assert np.array_equal(values, whole.channel(name).signals[key][:size]), key
 
 
 def test_simulation_files_are_deterministic(tmp_path):

@@ -142,16 +142,20 @@ def test_rerun_checks_the_file_and_converts_plottable_fields(simulated, simulate
     server = rr.server.Server(datasets={"run": [str(converted)]})
     try:
         dataset = rr.catalog.CatalogClient(server.url()).get_dataset("run")
-        table = dataset.filter_contents("/x/position_loop").reader(index="message_log_time").to_arrow_table()
+        tables = {topic: dataset.filter_contents(f"/{topic}").reader(index="message_log_time").to_arrow_table()
+                  for topic in ("x/position_loop", "x/adaptation", "y/current_loop")}
     finally:
         server.shutdown()
-    column = next(name for name in table.column_names if name.endswith(":message"))
-    messages = table.column(column).combine_chunks().flatten()  # one message per row
-    assert table.num_rows == simulated.channel("x/position_loop").t_ns.size
-    for key in ("x/pos", "x/ref", "x/force_cmd", "x/p_33", "x/t2"):
-        field = messages.field(key.split("/")[1])
-        assert str(field.type) == "double"
-        assert np.array_equal(field.to_numpy(), simulated.signal(key)), key
+    for topic, keys in (("x/position_loop", ("x/pos", "x/ref", "x/force_cmd")), ("x/adaptation", ("x/a1", "x/p_33", "x/t2")),
+                        ("y/current_loop", ("y/i_a", "y/v_c"))):
+        table = tables[topic]
+        column = next(name for name in table.column_names if name.endswith(":message"))
+        messages = table.column(column).combine_chunks().flatten()  # one message per row
+        assert table.num_rows == simulated.channel(topic).t_ns.size
+        for key in keys:
+            field = messages.field(key.split("/")[1])
+            assert str(field.type) == "double"
+            assert np.array_equal(field.to_numpy(), simulated.signal(key)), key
 
 
 def test_chunks_close_every_flush_interval_of_recorded_time(tmp_path):

@@ -33,6 +33,8 @@ class _Parser(argparse.ArgumentParser):
 COMMAND_MODULES = (
     "loggers.file_commands",
     "loggers.lab_import",
+    "loggers.udp_capture",
+    "loggers.target_emulator",
 )
 
 

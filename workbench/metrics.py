@@ -61,7 +61,7 @@ def summarize(recording: Recording) -> dict:
         position = channel[f"{axis}/pos"]
         error = reference - position
         late = t >= EVALUATE_FROM_S
-        converged = np.flatnonzero(channel[f"{axis}/converged"] > 0)
+        converged = np.flatnonzero(recording.signal(f"{axis}/converged") > 0)
         summary = {
             "converged_at_s": float(t[converged[0]]) if converged.size else None,
             "rms_error_um": _none_if_nan(np.sqrt(np.mean(error[late] ** 2)) * 1e6 if late.any() else math.nan),

@@ -1,7 +1,8 @@
 """The one data type every part of the workbench passes around: a recording of channels.
 
 A channel is a table of 1-D signals on its own time base (integer nanoseconds), for example the
-1 kHz position loop of X (``x/position_loop``) or its 10 kHz current loops (``x/current_loop``).
+1 kHz position loop of X (``x/position_loop``), its identifier and controller state
+(``x/adaptation``) or its 10 kHz current loops (``x/current_loop``).
 Signals are named ``axis/quantity`` and declare their unit once, in ``units``.
 """
 from __future__ import annotations

@@ -24,17 +24,21 @@ from workbench.electromagnetics import phase_a_sin_cos
 from workbench.plant import PC_PITCH, PLANT_CONSTANT_COUNT, constant_tuple, plant_step
 from workbench.recording import Channel, Event, Recording
 
-__all__ = ["SimulationSettings", "simulate", "POSITION_SIGNALS", "CURRENT_SIGNALS", "MODE_NAMES"]
+__all__ = ["SimulationSettings", "simulate", "POSITION_SIGNALS", "ADAPTATION_SIGNALS", "CURRENT_SIGNALS", "MODE_NAMES"]
 
 AXES = ("x", "y")
 MODE_NAMES = {0: "pid", 1: "adaptive", 2: "speed"}
 MM_PER_M = 1000.0
 
-#: 1 kHz signals per axis: (quantity, unit). Identification quantities use the paper's mm scaling.
+#: 1 kHz position-loop signals per axis (channel ``axis/position_loop``): (quantity, unit).
 POSITION_SIGNALS = (
     ("ref", "m"), ("pos", "m"), ("pos_true", "m"), ("vel", "m/s"), ("vel_true", "m/s"), ("vel_ref", "m/s"),
     ("force_cmd", "N"), ("force_unsat", "N"), ("force_true", "N"), ("disturbance", "N"),
-    ("mode", "1"), ("saturated", "1"), ("excited", "1"), ("converged", "1"), ("guard", "1"),
+    ("mode", "1"), ("saturated", "1"),
+)
+#: 1 kHz identifier and controller state per axis (channel ``axis/adaptation``), in the paper's mm scaling.
+ADAPTATION_SIGNALS = (
+    ("excited", "1"), ("converged", "1"), ("guard", "1"),
     ("a1", "1"), ("a2", "1"), ("b0", "mm/N"), ("b1", "mm/N"),
     ("p_00", "1"), ("p_01", "1"), ("p_02", "1"), ("p_03", "1"), ("p_11", "1"),
     ("p_12", "1"), ("p_13", "1"), ("p_22", "1"), ("p_23", "1"), ("p_33", "1"),
@@ -49,7 +53,8 @@ CURRENT_SIGNALS = (
     ("i_a", "A"), ("i_b", "A"), ("i_c", "A"),
     ("v_a", "V"), ("v_b", "V"), ("v_c", "V"),
 )
-_SLOW = {name: index for index, (name, _) in enumerate(POSITION_SIGNALS)}
+_SLOW_SIGNALS = POSITION_SIGNALS + ADAPTATION_SIGNALS  # the kernel's rows of ``slow``, in this order
+_SLOW = {name: index for index, (name, _) in enumerate(_SLOW_SIGNALS)}
 _FAST = {name: index for index, (name, _) in enumerate(CURRENT_SIGNALS)}
 
 # Controller constant vector (per axis), read by the kernel.
@@ -140,7 +145,7 @@ def _kernel(count: int, ticks_per_period: int, period: float, substeps: int, pla
             noise: np.ndarray, quantize: bool, slow: np.ndarray, fast: np.ndarray) -> None:
     """Run both axes for ``count`` position-loop periods, writing signals into ``slow`` and ``fast``.
 
-    slow: (2, len(POSITION_SIGNALS), count); fast: (2, len(CURRENT_SIGNALS), count·ticks_per_period).
+    slow: (2, len(_SLOW_SIGNALS), count); fast: (2, len(CURRENT_SIGNALS), count·ticks_per_period).
     """
     tick = period / ticks_per_period
     states = np.zeros((2, 5))
@@ -456,7 +461,7 @@ def simulate(settings: SimulationSettings = SimulationSettings(), *, table: Tabl
     else:
         noise = np.zeros((2, count * ticks))
     # the kernel writes every entry of both
-    slow = np.empty((2, len(POSITION_SIGNALS), count))
+    slow = np.empty((2, len(_SLOW_SIGNALS), count))
     fast = np.empty((2, len(CURRENT_SIGNALS), count * ticks))
     _kernel(count, ticks, period, settings.substeps, plant_constants, controller_constants,
             pack_force_effects(settings.effects, "x"), pack_force_effects(settings.effects, "y"),
@@ -474,10 +479,10 @@ def _recording(settings, table, controllers, reference, slow, fast, period, tick
     channels = {}
     events = []
     for a, axis in enumerate(AXES):
-        channels[f"{axis}/position_loop"] = Channel(
-            f"{axis}/position_loop", slow_time,
-            {f"{axis}/{name}": slow[a, i] for i, (name, _) in enumerate(POSITION_SIGNALS)},
-            {f"{axis}/{name}": unit for name, unit in POSITION_SIGNALS})
+        for loop, signals in (("position_loop", POSITION_SIGNALS), ("adaptation", ADAPTATION_SIGNALS)):
+            channels[f"{axis}/{loop}"] = Channel(
+                f"{axis}/{loop}", slow_time, {f"{axis}/{name}": slow[a, _SLOW[name]] for name, _ in signals},
+                {f"{axis}/{name}": unit for name, unit in signals})
         channels[f"{axis}/current_loop"] = Channel(
             f"{axis}/current_loop", fast_time,
             {f"{axis}/{name}": fast[a, i] for i, (name, _) in enumerate(CURRENT_SIGNALS)},
