@@ -7,7 +7,6 @@ import collections
 import contextlib
 import json
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -18,6 +17,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+sys.path.insert(0, str(Path(__file__).parent))
+from independent_readers import rerun_check  # noqa: E402
 from loggers.frame_layout import parse_layout, read_layout, unwrap_counter
 from loggers.target_emulator import CLEAN, DROP, DUPLICATE, REORDER, plan_faults
 from workbench.errors import InputError
@@ -119,14 +120,6 @@ def _read(path):
     return read_recording(path)
 
 
-def _check_with_rerun(path):
-    rerun = shutil.which("rerun", path=str(Path(sys.executable).parent))
-    if rerun is None:
-        pytest.skip("the rerun command line is not installed")
-    result = subprocess.run([rerun, "mcap", "check", str(path)], capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout + result.stderr
-
-
 def test_thirty_seconds_at_20000_frames_per_second_lose_nothing(tmp_path):
     """Two axes at 10 kHz over loopback for 30 s: every frame arrives and is written once (idle machine)."""
     output = tmp_path / "run.mcap"
@@ -175,7 +168,7 @@ def test_injected_faults_are_counted_exactly(tmp_path):
         t_ns = recording.channel(f"{axis}/current_loop").t_ns
         assert np.all(np.diff(t_ns) > 0)
     assert sum(recording.channel(f"{axis}/current_loop").t_ns.size for axis in ("x", "y")) == capture["written"]
-    _check_with_rerun(output)  # events in time order too
+    rerun_check(output)  # events in time order too
 
 
 @pytest.mark.parametrize("number", [signal.SIGTERM, signal.SIGINT])
@@ -191,7 +184,7 @@ def test_a_signal_closes_the_file_properly(tmp_path, number):
         summary = make_reader(stream).get_summary()
     assert summary is not None and summary.statistics.message_count > 0
     assert _read(output).metadata["capture"]["written"] == 20_000
-    _check_with_rerun(output)
+    rerun_check(output)
 
 
 def test_decoded_values_equal_the_sent_ones(tmp_path):

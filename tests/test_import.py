@@ -17,6 +17,7 @@ from loggers.signal_map import evaluate, parse_expression
 from workbench.cli import main
 
 sys.path.insert(0, str(Path(__file__).parent))
+from independent_readers import assert_decoded_by_mcap_protobuf, rerun_check  # noqa: E402
 from shared_data import EMPS, REPOSITORY  # noqa: E402
 
 EMPS_MAP = REPOSITORY / "datasets" / "maps" / "emps.toml"
@@ -142,6 +143,8 @@ def test_emps_import_reproduces_the_mat_signals_bit_for_bit(file_name, tmp_path)
         attachments = list(make_reader(stream).iter_attachments())
     assert [(a.name, a.media_type, bytes(a.data)) for a in attachments] == [
         ("emps.toml", "application/toml", EMPS_MAP.read_bytes())]
+    rerun_check(output)
+    assert_decoded_by_mcap_protobuf(output, recording)
 
 
 # --- other sources built here -----------------------------------------------------------------------------

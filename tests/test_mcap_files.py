@@ -10,6 +10,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+sys.path.insert(0, str(Path(__file__).parent))
+from independent_readers import assert_decoded_by_mcap_protobuf, rerun_check  # noqa: E402
 from loggers.mcap_reader import read_dataframes, read_recording
 from loggers.mcap_writer import McapWriter, software_version, write_recording
 from workbench.recording import Channel, Event, Recording
@@ -104,36 +106,22 @@ def test_round_trip_of_random_signals_rates_and_lengths(recording, tmp_path):
 
 def test_independent_reader_decodes_with_the_schemas_in_the_file(simulated, simulated_file):
     from mcap.reader import make_reader
-    from mcap_protobuf.decoder import DecoderFactory
 
+    assert_decoded_by_mcap_protobuf(simulated_file, simulated)
     with open(simulated_file, "rb") as stream:
-        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        reader = make_reader(stream)
         summary = reader.get_summary()
         assert summary.statistics.message_count == sum(c.t_ns.size for c in simulated.channels.values()) + len(simulated.events)
         units = {channel.topic: channel.metadata.get("units") for channel in summary.channels.values()}
         assert '"i_a": "A"' in units["x/current_loop"]
-        decoded = {name: [] for name in simulated.channels}
-        times = {name: [] for name in simulated.channels}
-        for _, channel, message, proto in reader.iter_decoded_messages():
-            if channel.topic in decoded:
-                decoded[channel.topic].append(proto)
-                times[channel.topic].append(message.log_time)
         assert [m.name for m in reader.iter_metadata()] == ["software", "run"]
         assert [a.name for a in reader.iter_attachments()] == ["run-config.json"]
-    for name, channel in simulated.channels.items():
-        assert np.array_equal(np.array(times[name], dtype=np.int64), channel.t_ns)
-        for key, values in channel.signals.items():
-            quantity = key.split("/", 1)[1]
-            assert np.array_equal(np.array([getattr(m, quantity) for m in decoded[name]]), values), key
 
 
 @pytest.mark.skipif(RERUN is None, reason="the rerun CLI comes with rerun-sdk")
 def test_rerun_checks_the_file_and_converts_plottable_fields(simulated, simulated_file, tmp_path):
-    check = subprocess.run([RERUN, "mcap", "check", str(simulated_file)], capture_output=True, text=True,
-                           env=RERUN_ENV, timeout=300)
-    assert check.returncode == 0, check.stderr
-    for topic in simulated.channels:
-        assert any(line.split()[:1] == ["ok"] and topic in line for line in check.stdout.splitlines()), check.stdout
+    report = rerun_check(simulated_file)
+    assert all(topic in report for topic in simulated.channels)
     converted = tmp_path / "run.rrd"
     subprocess.run([RERUN, "mcap", "convert", str(simulated_file), "-o", str(converted)], check=True,
                    capture_output=True, env=RERUN_ENV, timeout=300)

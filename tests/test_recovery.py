@@ -20,6 +20,7 @@ from workbench.simulation import SimulationSettings, simulate
 
 PROGRAM = Path(__file__).parent / "programs" / "streaming_writer.py"
 sys.path.insert(0, str(PROGRAM.parent))
+from independent_readers import rerun_check  # noqa: E402
 from streaming_writer import RATES_HZ, expected_values  # noqa: E402
 
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
@@ -65,10 +66,7 @@ def test_a_killed_writer_loses_at_most_the_flush_interval(tmp_path):
             # ... and every message older than the flush interval is there
             must_have = (handed_ns - DEFAULT_FLUSH_INTERVAL_NS) // period_ns + 1
             assert channel.t_ns.size >= must_have, (kill, topic, channel.t_ns.size, must_have)
-        if RERUN is not None:
-            check = subprocess.run([RERUN, "mcap", "check", str(fixed)], capture_output=True, text=True,
-                                   env=RERUN_ENV, timeout=300)
-            assert check.returncode == 0, check.stdout + check.stderr
+        rerun_check(fixed)
 
 
 def _rerun_recovered_messages(path: Path) -> int:

@@ -83,7 +83,7 @@ def test_commanded_force_is_bounded_and_currents_never_reverse(adaptive_square):
 
 def test_covariance_winds_up_at_rest_and_the_guard_keeps_the_loop_safe(adaptive_square):
     """Plain RLS (ρ = 0.99) winds P up while the axis rests; the estimate bursts at the next step."""
-    channel = adaptive_square.channel("x/position_loop")
+    channel = adaptive_square.channel("x/adaptation")
     t = channel.t_s
     trace = channel["x/p_00"] + channel["x/p_11"] + channel["x/p_22"] + channel["x/p_33"]
     dwell_start, dwell_end = np.searchsorted(t, [1.7, 2.999])
