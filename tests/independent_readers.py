@@ -11,14 +11,15 @@ import numpy as np
 RERUN = shutil.which("rerun", path=str(Path(sys.executable).parent))
 
 
-def rerun_check(path: Path) -> str:
-    """Run ``rerun mcap check``; fail on a non-zero exit or a topic that is not ``ok``; returns its output."""
+def rerun_check(path: Path, *, has_messages: bool = True) -> str:
+    """Run ``rerun mcap check``; fail on a non-zero exit, a topic that is not ``ok``, or (with
+    ``has_messages``) no topic listed; returns its output."""
     assert RERUN is not None, "the rerun command comes with rerun-sdk, a dependency"
     result = subprocess.run([RERUN, "mcap", "check", str(path)], capture_output=True, text=True, timeout=300,
                             env={**os.environ, "RERUN_ANALYTICS": "0"})
     assert result.returncode == 0, result.stdout + result.stderr
     rows = [line.split() for line in result.stdout.splitlines() if line.strip().split()[:1] in (["ok"], ["error"], ["warn"])]
-    assert rows and all(row[0] == "ok" for row in rows), result.stdout
+    assert (rows or not has_messages) and all(row[0] == "ok" for row in rows), result.stdout
     return result.stdout
 
 

@@ -66,7 +66,7 @@ def test_a_killed_writer_loses_at_most_the_flush_interval(tmp_path):
             # ... and every message older than the flush interval is there
             must_have = (handed_ns - DEFAULT_FLUSH_INTERVAL_NS) // period_ns + 1
             assert channel.t_ns.size >= must_have, (kill, topic, channel.t_ns.size, must_have)
-        rerun_check(fixed)
+        rerun_check(fixed, has_messages=report.message_count > 0)
 
 
 def _rerun_recovered_messages(path: Path) -> int:
