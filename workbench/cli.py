@@ -31,6 +31,7 @@ class _Parser(argparse.ArgumentParser):
 
 #: Modules that each add one subcommand (see the module docstring).
 COMMAND_MODULES = (
+    "views.view_command",
     "loggers.file_commands",
     "loggers.lab_import",
     "loggers.udp_capture",

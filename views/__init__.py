@@ -1,0 +1,1 @@
+"""Views on recordings: the rerun viewer (time series, XY paths, bounds) and the HTML report."""
