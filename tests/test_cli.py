@@ -59,7 +59,7 @@ def test_model_file_effects_reach_the_simulation(tmp_path):
 
 
 @pytest.mark.parametrize("command", [[], ["simulate"], ["demo"], ["info"], ["export"], ["recover"], ["import"], ["capture"],
-                                     ["capture", "udp"], ["emulate-target"]])
+                                     ["capture", "udp"], ["emulate-target"], ["view"], ["report"]])
 def test_help_on_every_command(command):
     result = _run(*command, "--help")
     assert result.returncode == 0 and "usage" in result.stdout
@@ -83,6 +83,7 @@ def test_demo_prints_the_results_table(tmp_path):
     from workbench.demo import run_name
 
     files = sorted(folder.iterdir())
-    assert [f.name for f in files] == sorted(f"{run_name(run['run'])}.mcap" for run in runs)
+    assert [f.name for f in files] == sorted([f"{run_name(run['run'])}.mcap" for run in runs] + ["demo.rrd", "report.html"])
+    assert f"rerun {folder / 'demo.rrd'}" in result.stdout and "report.html" in result.stdout
     square = read_recording(folder / "square-adaptive.mcap")
     assert square.metadata["summary"] == next(run["summary"] for run in runs if run["run"] == "square, adaptive")

@@ -140,3 +140,46 @@ def test_headless_viewer_renders_every_panel(two_runs, tmp_path):
         assert not blank, f"blank panels: {blank}"
     finally:
         viewer.quit()
+
+
+def test_report_has_the_papers_figures_not_blank_and_offline(tmp_path):
+    import base64
+    import re
+
+    from views.report import write_report
+    from workbench.demo import DISTURBANCE
+
+    runs = []
+    for name, settings in (("speed", SimulationSettings(experiment="speed-step", controller="pid")),
+                           ("square-adaptive", SimulationSettings(experiment="square", controller="adaptive", duration_s=4)),
+                           ("square-pid", SimulationSettings(experiment="square", controller="pid", duration_s=4)),
+                           ("line", SimulationSettings(experiment="line-sine", controller="pid", duration_s=4)),
+                           ("circle", SimulationSettings(experiment="circle", controller="pid", duration_s=4)),
+                           ("s-curve", SimulationSettings(experiment="s-curve", controller="adaptive", effects=(DISTURBANCE,)))):
+        recording = simulate(settings)
+        runs.append((name, Recording(recording.channels, recording.events,
+                                     {**recording.metadata, "summary": summarize(recording)})))
+    path = write_report(runs, tmp_path / "report.html")
+    text = path.read_text()
+    papers = re.findall(r"<h2>(Fig\. \d+):", text)
+    assert set(papers) == {"Fig. 6", "Fig. 8", "Fig. 9", "Fig. 10", "Fig. 11", "Fig. 12"}
+    captions = re.findall(r"<figcaption>(.*?)</figcaption>", text)
+    assert len(captions) == len(papers) and all(re.search(r"\d", caption) for caption in captions)
+    assert "rise_time_98_s 0.149" in text and "disturbance_recovery_s" in text
+    assert not re.search(r"(src|href)=\"(?!data:)", text) and "<script" not in text  # nothing to fetch
+    for index, encoded in enumerate(re.findall(r"base64,([A-Za-z0-9+/=]+)", text)):
+        png = tmp_path / f"figure{index}.png"
+        png.write_bytes(base64.b64decode(encoded))
+        assert _not_blank(png) > 0.01, papers[index]
+    assert [p.name for p in tmp_path.iterdir() if p.suffix == ".html"] == ["report.html"]
+
+
+def test_report_command_refuses_recordings_it_cannot_draw(tmp_path):
+    from loggers.mcap_writer import write_recording
+
+    t_ns = np.arange(50, dtype=np.int64) * 1_000_000
+    write_recording(Recording({"x/loop": Channel("x/loop", t_ns, {"x/pos": np.zeros(50)}, {"x/pos": "m"})}),
+                    tmp_path / "other.mcap")
+    result = _run("report", str(tmp_path / "other.mcap"), "-o", str(tmp_path / "report.html"))
+    assert result.returncode == 2 and "no figure to draw" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "report.html").exists()

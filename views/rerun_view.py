@@ -50,7 +50,7 @@ def _series(stream, path: str, t_ns: np.ndarray, columns: list, names: list, col
     policy = rr.components.AggregationPolicy.MinMax if minmax else None
     stream.log(path, rr.SeriesLines(names=names, colors=colors, aggregation_policy=policy), static=True)
     stream.send_columns(path, indexes=_time(t_ns),
-                        columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition([len(columns)] * len(t_ns)))
+                        columns=rr.Scalars.columns(scalars=values.reshape(-1)).partition(np.full(len(t_ns), len(columns))))
 
 
 def _log_axis(stream, root: str, label: str, color, panels) -> None:
@@ -166,9 +166,14 @@ def view_layout(runs: list) -> ViewLayout:
         if {"x", "y"} <= set(run.axes):
             panes.append(rrb.Spatial2DView(name=f"XY path: {run.label} (mm, +Y up)", contents=[f"/{root}/xy/**"]))
         panes.append(rrb.TextDocumentView(name=f"{run.label}: metadata and summary", contents=[f"/{root}/summary"]))
-        side.append(rrb.Vertical(*panes))
+        side.append(rrb.Vertical(*panes, name=run.label))
         every_view += panes
-    columns.append(rrb.Horizontal(*side) if len(side) > 1 else side[0])
+    if len(side) == 1:
+        columns.append(side[0])
+    elif len(side) <= 3:
+        columns.append(rrb.Horizontal(*side))
+    else:  # more runs than fit side by side: one tab each
+        columns.append(rrb.Tabs(*side))
     return ViewLayout(rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True), tuple(every_view))
 
 

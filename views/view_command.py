@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 from workbench.errors import InputError
+from workbench.files import replace_atomically
 
 __all__ = ["register", "load_runs", "write_rrd", "run_labels"]
 
@@ -43,18 +43,9 @@ def write_rrd(runs: list, path: Path):
     """Write the view to ``path`` through a temporary name; returns its :class:`ViewLayout`."""
     from views.rerun_view import save_rrd
 
-    path = Path(path)
-    if not path.resolve().parent.is_dir():
-        raise InputError(f"--save: folder {str(path.resolve().parent)!r} does not exist")
-    handle, temporary = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        layout = save_rrd(runs, temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return layout
+    layouts = []
+    replace_atomically(path, lambda temporary: layouts.append(save_rrd(runs, temporary)), option="--save")
+    return layouts[0]
 
 
 def _has_display() -> bool:

@@ -10,12 +10,11 @@ import argparse
 import importlib
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from workbench.errors import InputError
+from workbench.files import replace_atomically
 
 __all__ = ["main"]
 
@@ -32,6 +31,7 @@ class _Parser(argparse.ArgumentParser):
 #: Modules that each add one subcommand (see the module docstring).
 COMMAND_MODULES = (
     "views.view_command",
+    "views.report",
     "loggers.file_commands",
     "loggers.lab_import",
     "loggers.udp_capture",
@@ -109,17 +109,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _write_atomically(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder, then rename."""
-    path = path.resolve()
-    if not path.parent.is_dir():
-        raise InputError(f"--summary-json: folder {str(path.parent)!r} does not exist")
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    replace_atomically(path, lambda temporary: temporary.write_text(text), option="--summary-json")
 
 
 def _simulation_settings(arguments):
@@ -189,12 +179,35 @@ def _run_demo(arguments) -> int:
 
         def write(name, recording, summary):
             write_run(recording, summary, folder / f"{name}.mcap", command=["workbench", *arguments.argv])
-    results = run_demo(write=write)
+    kept = []
     if write is not None:
-        print(f"recordings: {folder}/ ({len(results)} MCAP files)")
+        write_file = write
+
+        def write(name, recording, summary):
+            write_file(name, recording, summary)
+            kept.append((name, recording, summary))
+    results = run_demo(write=write)
+    if kept:
+        _demo_views(folder, kept)
     if arguments.summary_json is not None:
         _write_atomically(arguments.summary_json, json.dumps(results, indent=2) + "\n")
     return 0
+
+
+def _demo_views(folder: Path, runs: list) -> None:
+    """The .rrd view and the HTML report of the demo's runs, and how to open them."""
+    from views.panels import run_panels
+    from views.report import write_report
+    from views.view_command import write_rrd
+    from workbench.recording import Recording
+
+    recordings = [(name, Recording(r.channels, r.events, {**r.metadata, "summary": s})) for name, r, s in runs]
+    view = folder / "demo.rrd"
+    write_rrd([run_panels(name, recording) for name, recording in recordings], view)
+    report = write_report(recordings, folder / "report.html")
+    print(f"recordings: {folder}/ ({len(runs)} MCAP files)")
+    print(f"view:       rerun {view}")
+    print(f"report:     {report} (open it in a browser)")
 
 
 def main(argv: list[str] | None = None) -> int:
