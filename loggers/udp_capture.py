@@ -502,8 +502,11 @@ def socket_drops(sock: socket.socket) -> int | None:
 
 
 # the capture ---------------------------------------------------------------------------------------
-def capture_udp(settings: CaptureSettings, *, log=None) -> CaptureCounts:
-    """Capture until ``settings.duration_s`` has passed or SIGINT/SIGTERM arrives; returns the counts."""
+def capture_udp(settings: CaptureSettings, *, log=None, wrap_writer=None) -> CaptureCounts:
+    """Capture until ``settings.duration_s`` has passed or SIGINT/SIGTERM arrives; returns the counts.
+
+    ``wrap_writer(writer) -> writer``, if given, wraps the MCAP writer (``--view`` shows what is written).
+    """
     from loggers.mcap_writer import McapWriter
 
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
@@ -526,6 +529,8 @@ def capture_udp(settings: CaptureSettings, *, log=None) -> CaptureCounts:
             f"socket buffer requested {settings.socket_buffer_bytes} B, granted {granted} B"
             + ("" if forced or granted >= settings.socket_buffer_bytes else " (raise net.core.rmem_max for more)"))
         writer = McapWriter(output)
+        if wrap_writer is not None:
+            writer = wrap_writer(writer)
         with writer:
             decoder = _Decoder(layout, writer, reorder_window=settings.reorder_window)
             log(listening)
@@ -621,6 +626,8 @@ def register(commands) -> None:
                      metavar="FRAMES", help=f"frames of one axis a late frame may trail by (default {DEFAULT_REORDER_WINDOW})")
     udp.add_argument("--status-interval", type=_positive("--status-interval", float), default=STATUS_INTERVAL_S,
                      metavar="S", help=f"seconds between status lines on stderr (default {STATUS_INTERVAL_S:g})")
+    udp.add_argument("--view", action="store_true",
+                     help="stream what is recorded to a rerun viewer (to OUT.rrd when there is no display)")
     udp.set_defaults(run=_run_capture)
 
 
@@ -646,5 +653,12 @@ def _run_capture(arguments) -> int:
     settings = CaptureSettings(host=host, port=port, layout=layout, output=arguments.output,
                                duration_s=arguments.duration, socket_buffer_bytes=arguments.socket_buffer,
                                reorder_window=arguments.reorder_window, status_interval_s=arguments.status_interval)
-    capture_udp(settings)
+    wrap_writer = None
+    if arguments.view:
+        from views.live import LiveViewer, ViewingWriter  # the command line sits on top of views
+
+        def wrap_writer(writer):
+            viewer = LiveViewer(layout.axes(), fallback=Path(arguments.output).with_suffix(".rrd"))
+            return ViewingWriter(writer, viewer)
+    capture_udp(settings, wrap_writer=wrap_writer)
     return 0

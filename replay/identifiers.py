@@ -23,7 +23,7 @@ from numba import njit
 from workbench.errors import InputError
 from workbench.identification import rls_batch, rls_update_into
 
-__all__ = ["IdentifierSpec", "IdentifierRun", "parse_spec", "run_identifier", "KINDS", "DEFAULT_THETA0"]
+__all__ = ["IdentifierSpec", "IdentifierRun", "parse_spec", "run_identifier", "initial_theta", "KINDS", "DEFAULT_THETA0"]
 
 DEFAULT_THETA0 = np.array([-2.0, 1.0, 0.0, 0.0])
 PAPER_RHO, PAPER_P0 = 0.99, 20.0
@@ -93,10 +93,15 @@ def parse_spec(text: str) -> IdentifierSpec:
     return IdentifierSpec(text=text.strip(), kind=kind, parameters=parameters)
 
 
+def initial_theta(data) -> np.ndarray:
+    """θ̂(0) (4,) every identifier starts from: the logged one, else :data:`DEFAULT_THETA0`."""
+    return np.array(data.settings.theta0 if data.settings is not None else DEFAULT_THETA0, dtype=float)
+
+
 def run_identifier(spec: IdentifierSpec, data) -> IdentifierRun:
     """Run ``spec`` over the rows of ``data`` (:class:`replay.arx_data.ArxData`)."""
     online = data.settings
-    theta0 = online.theta0 if online is not None else DEFAULT_THETA0
+    theta0 = initial_theta(data)
     p0_default = online.p0 if online is not None else PAPER_P0
     given = spec.parameters
     phi, y = data.regressors, data.outputs
@@ -170,31 +175,63 @@ def _kalman(phi: np.ndarray, y: np.ndarray, settings: dict, theta0: np.ndarray):
     return theta, variance, errors
 
 
+#: a window or running sum whose normal matrix, scaled to a unit diagonal, is worse conditioned than
+#: this does not determine θ̂: the last determined estimate is held (θ̂(0) before the first)
+CONDITION_LIMIT = 1e12
+
+
 def _least_squares(phi: np.ndarray, y: np.ndarray, theta0: np.ndarray, *, window: int | None):
     """Least squares over all rows so far (``window`` None) or the last ``window`` rows, at every row,
-    from running sums of φφᵀ, φy and y²; θ̂(0) until the normal matrix is well conditioned."""
+    with variances σ²·diag((ΦᵀΦ)⁻¹), σ² the residual sum over the rows less four.
+
+    The normal equations are formed from sums of φφᵀ, φy and y²: running sums for all rows; for a
+    window, each window's sum directly (``np.convolve``), since the difference of two running sums
+    loses the digits a window of nearly collinear rows needs. A row whose normal matrix (scaled to a
+    unit diagonal) is worse conditioned than :data:`CONDITION_LIMIT`, or that has fewer than 9 rows,
+    holds the last determined θ̂ and its variances (θ̂(0) and NaN before the first).
+    """
     count = y.size
-    outer = np.einsum("ti,tj->tij", phi, phi)
-    cross = phi * y[:, None]
-    squares = y ** 2
-    sums = [np.cumsum(a, axis=0) for a in (outer, cross, squares)]
-    if window is not None:
-        for s in sums:
-            s[window:] = s[window:] - s[:-window].copy()
+    # solved for θ − θ_ref with θ_ref = (−2, 1, 0, 0), the double integrator, and the output
+    # z = y − φᵀθ_ref (the second difference of s): the same least-squares problem, but the residual
+    # Σz² − (θ − θ_ref)ᵀΣφz no longer cancels positions of tens of millimetres down to micrometres
+    z = y - phi @ DEFAULT_THETA0
+    outer = np.einsum("ti,tj->tij", phi, phi).reshape(count, 16)
+    cross = phi * z[:, None]
+    squares = z ** 2
+    if window is None:
+        sums = [np.cumsum(a, axis=0) for a in (outer, cross, squares)]
+    else:
+        ones = np.ones(window)
+
+        def windowed(a):
+            if a.ndim == 1:
+                return np.convolve(a, ones)[:count]
+            return np.column_stack([np.convolve(a[:, i], ones)[:count] for i in range(a.shape[1])])
+        sums = [windowed(a) for a in (outer, cross, squares)]
+    normal = sums[0].reshape(count, 4, 4)
     rows = np.minimum(np.arange(1, count + 1), window or count)
+    diagonal = np.einsum("tii->ti", normal)
+    usable = (rows > 8) & np.all(diagonal > 0, axis=1)
+    scale = np.zeros_like(diagonal)
+    scale[usable] = 1.0 / np.sqrt(diagonal[usable])
+    scaled = normal * scale[:, :, None] * scale[:, None, :]
+    condition = np.full(count, np.inf)
+    condition[usable] = np.linalg.cond(scaled[usable])
+    usable &= condition < CONDITION_LIMIT
     theta = np.tile(np.asarray(theta0, float), (count, 1))
     variance = np.full((count, 4), np.nan)
-    errors = np.empty(count)
-    usable = np.linalg.cond(sums[0]) < 1e12
-    usable &= rows > 8
-    solved = np.zeros((count, 4))
-    solved[usable] = np.linalg.solve(sums[0][usable], sums[1][usable][..., None])[..., 0]
-    theta[usable] = solved[usable]
+    if np.any(usable):
+        inverse = np.linalg.inv(scaled[usable]) * scale[usable][:, :, None] * scale[usable][:, None, :]
+        solved = np.einsum("tij,tj->ti", inverse, sums[1][usable])
+        residual = sums[2][usable] - np.einsum("ti,ti->t", solved, sums[1][usable])  # Σ(y − φᵀθ)² at the LS solution
+        sigma2 = np.maximum(residual, 0.0) / np.maximum(rows[usable] - 4, 1)
+        theta[usable] = DEFAULT_THETA0 + solved
+        variance[usable] = sigma2[:, None] * np.diagonal(inverse, axis1=1, axis2=2)
+        # hold the last determined row over the undetermined ones
+        last = np.maximum.accumulate(np.where(usable, np.arange(count), -1))
+        held = (last >= 0) & ~usable
+        theta[held] = theta[last[held]]
+        variance[held] = variance[last[held]]
     previous = np.vstack([np.asarray(theta0, float)[None, :], theta[:-1]])
-    errors[:] = y - np.einsum("ti,ti->t", phi, previous)
-    residual = sums[2] - np.einsum("ti,ti->t", solved, sums[1])  # Σy² − θᵀΣφy = Σ(y − φᵀθ)² at the LS solution
-    sigma2 = np.where(rows > 4, np.maximum(residual, 0.0) / np.maximum(rows - 4, 1), np.nan)
-    inverse = np.full((count, 4, 4), np.nan)
-    inverse[usable] = np.linalg.inv(sums[0][usable])
-    variance[usable] = sigma2[usable, None] * np.diagonal(inverse[usable], axis1=1, axis2=2)
+    errors = y - np.einsum("ti,ti->t", phi, previous)
     return theta, variance, errors

@@ -452,3 +452,18 @@ def test_the_decoder_classifies_by_the_documented_rules():
     assert any(detail.startswith("malformed frame of 7 bytes") for detail in details)
     assert any(detail.startswith("undecodable frame: axis = 4") for detail in details)
     assert decoder.per_axis["y"].written == 1
+
+
+def test_capture_view_streams_to_an_rrd_without_a_display(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("RERUN_ANALYTICS", "0")
+    output = tmp_path / "live.mcap"
+    with _capture(tmp_path, output, "--view") as (process, port, log):
+        _emulate(port, "--simulate", "--experiment", "square", "--duration", "1")
+        _stop(process)
+    assert "no display" in log.read_text() and f"rerun {output.with_suffix('.rrd')}" in log.read_text()
+    result = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(output.with_suffix(".rrd"))],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert _read(output).channel("x/current_loop").t_ns.size == 10_000

@@ -183,3 +183,11 @@ def test_report_command_refuses_recordings_it_cannot_draw(tmp_path):
     result = _run("report", str(tmp_path / "other.mcap"), "-o", str(tmp_path / "report.html"))
     assert result.returncode == 2 and "no figure to draw" in result.stderr and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "report.html").exists()
+
+
+def test_simulate_view_without_a_display_saves_the_view(tmp_path):
+    env = {key: value for key, value in RERUN_ENV.items() if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    result = _run("simulate", "--duration", "1.5", "--view", "-o", str(tmp_path / "run.mcap"), env=env)
+    assert result.returncode == 0, result.stderr
+    assert "no display" in result.stderr and f"rerun {tmp_path / 'run.rrd'}" in result.stderr
+    _verify(tmp_path / "run.rrd")

@@ -15,7 +15,8 @@ import numpy as np
 
 from views.panels import PARAMETERS, RunPanels
 
-__all__ = ["ViewLayout", "log_runs", "view_layout", "save_rrd", "entity_root", "TIMELINE", "PANEL_NAMES"]
+__all__ = ["ViewLayout", "log_runs", "view_layout", "save_rrd", "send_series", "entity_root", "TIMELINE", "PANEL_NAMES",
+           "RUN_COLORS"]
 
 TIMELINE = "time"
 MM_PER_M = 1e3
@@ -42,7 +43,7 @@ def _shade(color, factor: float):
     return tuple(int(c + (255 - c) * factor) for c in color)
 
 
-def _series(stream, path: str, t_ns: np.ndarray, columns: list, names: list, colors: list, *, minmax: bool = False) -> None:
+def send_series(stream, path: str, t_ns: np.ndarray, columns: list, names: list, colors: list, *, minmax: bool = False) -> None:
     """Several scalar series on one entity, sent as columns (one call, no per-sample logging)."""
     import rerun as rr
 
@@ -56,14 +57,14 @@ def _series(stream, path: str, t_ns: np.ndarray, columns: list, names: list, col
 def _log_axis(stream, root: str, label: str, color, panels) -> None:
     a = panels.axis
     base = f"/{root}/{a}"
-    _series(stream, f"{base}/position", panels.t_ns, [panels.ref * MM_PER_M, panels.pos * MM_PER_M],
+    send_series(stream, f"{base}/position", panels.t_ns, [panels.ref * MM_PER_M, panels.pos * MM_PER_M],
             [f"{label} ref", f"{label} pos"], [_shade(color, 0.55), color])
-    _series(stream, f"{base}/error_um", panels.t_ns, [panels.error_um], [f"{label} error"], [color])
-    _series(stream, f"{base}/force_cmd", panels.t_ns, [panels.force_cmd], [f"{label} force"], [color])
+    send_series(stream, f"{base}/error_um", panels.t_ns, [panels.error_um], [f"{label} error"], [color])
+    send_series(stream, f"{base}/force_cmd", panels.t_ns, [panels.force_cmd], [f"{label} force"], [color])
     if panels.currents:
         names = list(panels.currents)
         colors = [_shade(color, 0.6) if name.startswith("i_ref") else color for name in names]
-        _series(stream, f"{base}/currents", panels.current_t_ns, [panels.currents[n] for n in names],
+        send_series(stream, f"{base}/currents", panels.current_t_ns, [panels.currents[n] for n in names],
                 [f"{label} {n}" for n in names], colors, minmax=True)
     if panels.theta is not None:
         for leaf, indexes in (("theta_a", (0, 1)), ("theta_b", (2, 3))):
@@ -73,9 +74,9 @@ def _log_axis(stream, root: str, label: str, color, panels) -> None:
                 columns += [panels.theta[:, i], panels.theta[:, i] - band, panels.theta[:, i] + band]
                 names += [f"{label} {PARAMETERS[i]}", f"{label} {PARAMETERS[i]} −2σ", f"{label} {PARAMETERS[i]} +2σ"]
                 colors += [color, _shade(color, 0.6), _shade(color, 0.6)]
-            _series(stream, f"{base}/{leaf}", panels.theta_t_ns, columns, names, colors)
+            send_series(stream, f"{base}/{leaf}", panels.theta_t_ns, columns, names, colors)
     if panels.parameter_error is not None:
-        _series(stream, f"{base}/parameter_error/measured", panels.theta_t_ns, [panels.parameter_error],
+        send_series(stream, f"{base}/parameter_error/measured", panels.theta_t_ns, [panels.parameter_error],
                 [f"{label} ‖θ̂ − θ‖²"], [color])
         _log_bound(stream, f"{base}/parameter_error", label, color, panels)
 
@@ -90,10 +91,10 @@ def _log_bound(stream, path: str, label: str, color, panels) -> None:
     bound = report.get("bound") or {}
     if bound.get("t_s"):
         t_ns = np.round(np.asarray(bound["t_s"]) * 1e9).astype(np.int64)
-        _series(stream, f"{path}/bound", t_ns, [np.asarray(bound["value"], dtype=float)], [f"{label} bound (eq. 42)"],
+        send_series(stream, f"{path}/bound", t_ns, [np.asarray(bound["value"], dtype=float)], [f"{label} bound (eq. 42)"],
                 [(120, 120, 120)])
     if report.get("asymptotic") is not None:
-        _series(stream, f"{path}/asymptotic", np.array([t0, t1]), [np.full(2, float(report["asymptotic"]))],
+        send_series(stream, f"{path}/asymptotic", np.array([t0, t1]), [np.full(2, float(report["asymptotic"]))],
                 [f"{label} asymptotic (1−ρ)/(1+ρ)σ²tr(R⁻¹)"], [(160, 160, 160)])
     intervals = report.get("failing_intervals_s") or []
     if intervals:
@@ -102,7 +103,7 @@ def _log_bound(stream, path: str, label: str, color, panels) -> None:
         for start, end in intervals:
             times += [round(start * 1e9), round(end * 1e9), round(end * 1e9) + 1]
             values += [level, level, np.nan]
-        _series(stream, f"{path}/pe_fails", np.array(times, dtype=np.int64), [np.array(values)],
+        send_series(stream, f"{path}/pe_fails", np.array(times, dtype=np.int64), [np.array(values)],
                 [f"{label} no persistent excitation"], [(214, 39, 40)])
 
 

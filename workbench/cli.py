@@ -36,6 +36,8 @@ COMMAND_MODULES = (
     "loggers.lab_import",
     "loggers.udp_capture",
     "loggers.target_emulator",
+    "replay.redesign_command",
+    "replay.replay_command",
 )
 
 
@@ -92,6 +94,8 @@ def _build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--summary-json", type=Path, metavar="FILE", help="write the summary numbers as JSON")
     simulate.add_argument("-o", "--output", type=Path, metavar="RUN.mcap",
                           help="write every loop signal, the events, the summary and the configuration to an MCAP file")
+    simulate.add_argument("--view", action="store_true",
+                          help="show the run in a rerun viewer (in RUN.rrd, or run.rrd, when there is no display)")
 
     demo = commands.add_parser("demo", help="simulate the paper's experiments and print the results table",
                                description="Run the paper's experiments under PID and adaptive control and print "
@@ -161,6 +165,13 @@ def _run_simulate(arguments) -> int:
         write_run(recording, summary, arguments.output, command=["workbench", *arguments.argv])
     if arguments.summary_json is not None:
         _write_atomically(arguments.summary_json, text + "\n")
+    if arguments.view:
+        from views.live import show_recording
+        from workbench.recording import Recording
+
+        fallback = arguments.output.with_suffix(".rrd") if arguments.output is not None else Path("run.rrd")
+        show_recording(settings.experiment, Recording(recording.channels, recording.events,
+                                                      {**recording.metadata, "summary": summary}), fallback=fallback)
     print(text)
     return 0
 
