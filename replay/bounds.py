@@ -50,7 +50,15 @@ EXCITATION_PERCENTILE = 95.0
 SCAN_WINDOWS = 1000
 
 
-def window_eigenvalues(regressors: np.ndarray, window: int, *, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def running_information(regressors: np.ndarray) -> np.ndarray:
+    """(T + 1, n, n) running sums of φφᵀ from 0, in extended precision (see :func:`window_eigenvalues`)."""
+    phi = np.asarray(regressors, dtype=float)
+    outer = np.einsum("ti,tj->tij", phi, phi).astype(np.longdouble)
+    return np.concatenate([np.zeros((1,) + outer.shape[1:], dtype=np.longdouble), np.cumsum(outer, axis=0)])
+
+
+def window_eigenvalues(regressors: np.ndarray, window: int, *, stride: int = 1,
+                       sums: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Smallest and largest eigenvalue of ``(1/N) Σ φφᵀ`` over the windows of ``window`` rows.
 
     Parameters
@@ -58,6 +66,7 @@ def window_eigenvalues(regressors: np.ndarray, window: int, *, stride: int = 1) 
     regressors : (T, n) φ(t), one row per sample.
     window : N, the window length in rows, 1 ≤ N ≤ T.
     stride : evaluate every ``stride``-th window only (a quick scan); 1 gives every window.
+    sums : :func:`running_information` of ``regressors``, when already at hand.
 
     Returns
     -------
@@ -69,8 +78,8 @@ def window_eigenvalues(regressors: np.ndarray, window: int, *, stride: int = 1) 
     count, n = phi.shape
     if not 1 <= window <= count:
         raise ValueError(f"window must be in 1 … {count} rows, got {window!r}")
-    outer = np.einsum("ti,tj->tij", phi, phi).astype(np.longdouble)
-    sums = np.concatenate([np.zeros((1, n, n), dtype=np.longdouble), np.cumsum(outer, axis=0)])
+    if sums is None:
+        sums = running_information(phi)
     windows = ((sums[window::stride] - sums[:-window:stride]) / window).astype(float)
     values = np.linalg.eigvalsh(windows)
     return values[:, 0], values[:, -1]
@@ -153,18 +162,19 @@ def _excitation(regressors: np.ndarray, rho: float, sigma_v2: float):
         return max(RELATIVE_FLOOR * float(np.percentile(low, EXCITATION_PERCENTILE)), sigma_v2, ABSOLUTE_FLOOR)
 
     ranked = []
+    sums = running_information(regressors)
     candidates = [int(N) for N in _candidate_windows(count, rho)]
     for N in candidates:
-        low, _ = window_eigenvalues(regressors, N, stride=_scan_stride(N, count))
+        low, _ = window_eigenvalues(regressors, N, stride=_scan_stride(N, count), sums=sums)
         if low.min() >= threshold_of(low):
             ranked.append((float(low.min()) * rho ** (N - 1), N))
     for _, N in sorted(ranked, reverse=True):
-        low, high = window_eigenvalues(regressors, N)
+        low, high = window_eigenvalues(regressors, N, sums=sums)
         threshold = threshold_of(low)
         if low.min() >= threshold:
             return N, float(low.min()), float(high.max()), threshold, low, True
     N = candidates[-1]
-    low, high = window_eigenvalues(regressors, N)
+    low, high = window_eigenvalues(regressors, N, sums=sums)
     threshold = threshold_of(low)
     return N, float(low.min()), float(high.max()), threshold, low, bool(low.min() >= threshold)
 

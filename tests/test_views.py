@@ -58,9 +58,9 @@ def test_spawn_without_a_display_falls_back_to_a_file(two_runs):
     env = {key: value for key, value in RERUN_ENV.items() if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
     result = _run("view", str(two_runs[0]), "--spawn", env=env)
     assert result.returncode == 0, result.stderr
-    assert "no display" in result.stderr and "saving instead" in result.stderr
     fallback = two_runs[0].with_suffix(".rrd")
-    assert fallback.exists() and f"rerun {fallback}" in result.stdout
+    assert "no display" in result.stderr and f"writing {fallback} instead" in result.stderr
+    assert fallback.exists() and f"rerun {fallback}" in result.stderr
     _verify(fallback)
 
 

@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from views.rerun_view import MM_PER_M, RUN_COLORS, entity_root, send_series
+from views.rerun_view import (MM_PER_M, RUN_COLORS, entity_root, live_blueprint, log_runs, open_stream, send_series,
+                              view_layout)
 
-__all__ = ["LiveViewer", "ViewingWriter", "has_display", "show_recording"]
+__all__ = ["LiveViewer", "ViewingWriter", "has_display", "show_recording", "start_stream"]
 
 CURRENTS = ("i_ref_a", "i_ref_b", "i_ref_c", "i_a", "i_b", "i_c")
 
@@ -23,51 +24,31 @@ def has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
 
 
-def _start(stream, blueprint, fallback: Path, log) -> None:
-    if has_display():
-        try:
-            stream.spawn(default_blueprint=blueprint)
-            return
-        except Exception as error:  # noqa: BLE001 - a viewer that does not start falls back to a file
-            log(f"view: the viewer did not start ({error}); streaming to {fallback} instead (open it with: rerun {fallback})")
-    else:
-        log(f"view: no display (DISPLAY/WAYLAND_DISPLAY unset); streaming to {fallback} instead (open it with: rerun {fallback})")
-    stream.save(str(fallback), default_blueprint=blueprint)
+def start_stream(blueprint, fallback: Path, log):
+    """A stream to a new viewer window, or to ``fallback`` (.rrd) when there is no display."""
+    if not has_display():
+        log(f"view: no display (DISPLAY/WAYLAND_DISPLAY unset); writing {fallback} instead (open it with: rerun {fallback})")
+    return open_stream(blueprint, spawn=has_display(), fallback=fallback, log=lambda text: log(f"view: {text}"))
 
 
 def show_recording(label: str, recording, *, fallback: Path, log=None) -> None:
     """Show a finished recording (``simulate --view``) in a viewer, or in ``fallback`` (.rrd)."""
-    import rerun as rr
-
     from views.panels import run_panels
-    from views.rerun_view import log_runs, view_layout
 
     log = log or (lambda text: print(text, file=sys.stderr))
     runs = [run_panels(label, recording)]
-    stream = rr.RecordingStream("lsrm-motion-workbench")
-    _start(stream, view_layout(runs).blueprint, fallback, log)
+    stream = start_stream(view_layout(runs).blueprint, fallback, log)
     log_runs(stream, runs)
     stream.flush()
+    stream.disconnect()
 
 
 class LiveViewer:
     """A rerun stream fed block by block: position and tracking error, force command, currents."""
 
     def __init__(self, axes, *, fallback: Path, log=None) -> None:
-        import rerun as rr
-        import rerun.blueprint as rrb
-
         log = log or (lambda text: print(text, file=sys.stderr))
-        root = entity_root(0)
-        self._stream = rr.RecordingStream("lsrm-motion-workbench")
-        columns = []
-        for axis in axes:
-            views = [rrb.TimeSeriesView(name=f"{axis.upper()} {title}", contents=[f"/{root}/{axis}/{leaf}/**"])
-                     for leaf, title in (("position", "position (mm)"), ("error_um", "tracking error (µm)"),
-                                         ("force_cmd", "force command (N)"), ("currents", "phase currents (A)"))]
-            columns.append(rrb.Vertical(*views, name=f"{axis.upper()} axis"))
-        blueprint = rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True)
-        _start(self._stream, blueprint, fallback, log)
+        self._stream = start_stream(live_blueprint(axes), fallback, log)
 
     def send(self, topic: str, signals, t_ns: np.ndarray, values: np.ndarray) -> None:
         """Show one block of ``topic``: ``values`` (N, signals) at ``t_ns`` (N,)."""

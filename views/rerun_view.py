@@ -15,8 +15,10 @@ import numpy as np
 
 from views.panels import PARAMETERS, RunPanels
 
-__all__ = ["ViewLayout", "log_runs", "view_layout", "save_rrd", "send_series", "entity_root", "TIMELINE", "PANEL_NAMES",
-           "RUN_COLORS"]
+__all__ = ["ViewLayout", "log_runs", "view_layout", "live_blueprint", "save_rrd", "open_stream", "serve_web",
+           "send_series", "entity_root", "TIMELINE", "PANEL_NAMES", "RUN_COLORS", "APPLICATION_ID"]
+
+APPLICATION_ID = "lsrm-motion-workbench"
 
 TIMELINE = "time"
 MM_PER_M = 1e3
@@ -178,7 +180,54 @@ def view_layout(runs: list) -> ViewLayout:
     return ViewLayout(rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True), tuple(every_view))
 
 
-def save_rrd(runs: list, path, *, application_id: str = "lsrm-motion-workbench") -> ViewLayout:
+def live_blueprint(axes):
+    """The layout of a live view: per axis position, tracking error, force command, phase currents."""
+    import rerun.blueprint as rrb
+
+    root = entity_root(0)
+    columns = []
+    for axis in axes:
+        views = [rrb.TimeSeriesView(name=f"{axis.upper()} {title}", contents=[f"/{root}/{axis}/{leaf}/**"])
+                 for leaf, title in PANEL_NAMES[:4]]
+        columns.append(rrb.Vertical(*views, name=f"{axis.upper()} axis"))
+    return rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True)
+
+
+def open_stream(blueprint, *, spawn: bool, fallback, log):
+    """A recording stream to a spawned viewer (``spawn``), or to the .rrd file ``fallback`` when there
+    is no viewer to spawn or it does not start (``log`` says so and where)."""
+    import rerun as rr
+
+    stream = rr.RecordingStream(APPLICATION_ID)
+    if spawn:
+        try:
+            stream.spawn(default_blueprint=blueprint)
+            return stream
+        except Exception as error:  # noqa: BLE001 - a viewer that does not start falls back to a file
+            log(f"the viewer did not start ({error}); writing {fallback} instead (open it with: rerun {fallback})")
+    stream.save(str(fallback), default_blueprint=blueprint)
+    return stream
+
+
+def serve_web(runs: list, log) -> None:
+    """Serve the view of ``runs`` to a web viewer until Ctrl-C."""
+    import time
+
+    import rerun as rr
+
+    stream = rr.RecordingStream(APPLICATION_ID)
+    address = stream.serve_grpc(default_blueprint=view_layout(runs).blueprint)
+    log_runs(stream, runs)
+    rr.serve_web_viewer(connect_to=address, open_browser=False)
+    log(f"serving the view at {address} through the web viewer on http://localhost:9090 (Ctrl-C ends)")
+    try:
+        while True:
+            time.sleep(1)
+    except KeyboardInterrupt:
+        return
+
+
+def save_rrd(runs: list, path, *, application_id: str = APPLICATION_ID) -> ViewLayout:
     """Write ``runs`` with their blueprint to the .rrd file ``path``; returns the layout."""
     import rerun as rr
 

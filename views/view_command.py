@@ -1,7 +1,6 @@
 """``workbench view``: one or more recordings in the rerun viewer, side by side and overlaid."""
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -48,55 +47,26 @@ def write_rrd(runs: list, path: Path):
     return layouts[0]
 
 
-def _has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
-
-
 def _run_view(arguments) -> int:
     if arguments.save is not None and arguments.save.suffix != ".rrd":
         raise InputError(f"--save: give a file ending in .rrd, got {str(arguments.save)!r}")
     runs = load_runs(arguments.files)
-    fallback = arguments.files[0].with_suffix(".rrd")
-    if arguments.spawn:
-        if _has_display():
-            import rerun as rr
-
-            from views.rerun_view import log_runs, view_layout
-
-            stream = rr.RecordingStream("lsrm-motion-workbench")
-            try:
-                stream.spawn(default_blueprint=view_layout(runs).blueprint)
-            except Exception as error:  # noqa: BLE001 - any failure to start the viewer falls back to a file
-                print(f"workbench view: the viewer did not start ({error}); saving instead", file=sys.stderr)
-            else:
-                log_runs(stream, runs)
-                stream.flush()
-                return 0
-        else:
-            print("workbench view: no display to open a viewer on (DISPLAY/WAYLAND_DISPLAY unset); saving instead",
-                  file=sys.stderr)
     if arguments.serve_web:
-        return _serve_web(runs)
-    path = arguments.save or fallback
+        from views.rerun_view import serve_web
+
+        serve_web(runs, log=lambda text: print(f"workbench view: {text}"))
+        return 0
+    if arguments.spawn:
+        from views.live import start_stream
+        from views.rerun_view import log_runs, view_layout
+
+        stream = start_stream(view_layout(runs).blueprint, arguments.files[0].with_suffix(".rrd"),
+                              lambda text: print(f"workbench {text}", file=sys.stderr))
+        log_runs(stream, runs)
+        stream.flush()
+        stream.disconnect()
+        return 0
+    path = arguments.save or arguments.files[0].with_suffix(".rrd")
     write_rrd(runs, path)
     print(f"wrote {path}; open it with: rerun {path}")
     return 0
-
-
-def _serve_web(runs: list) -> int:
-    import time
-
-    import rerun as rr
-
-    from views.rerun_view import log_runs, view_layout
-
-    stream = rr.RecordingStream("lsrm-motion-workbench")
-    address = stream.serve_grpc(default_blueprint=view_layout(runs).blueprint)
-    log_runs(stream, runs)
-    rr.serve_web_viewer(connect_to=address, open_browser=False)
-    print(f"serving the view: open http://localhost:9090/?url={address} (Ctrl-C ends)")
-    try:
-        while True:
-            time.sleep(1)
-    except KeyboardInterrupt:
-        return 0

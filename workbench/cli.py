@@ -38,6 +38,7 @@ COMMAND_MODULES = (
     "loggers.target_emulator",
     "replay.redesign_command",
     "replay.replay_command",
+    "replay.sweep_command",
 )
 
 
