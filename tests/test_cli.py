@@ -1,7 +1,9 @@
 """The command line: results, help, and one clear line with exit code 2 for a user's mistake."""
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -85,5 +87,9 @@ def test_demo_prints_the_results_table(tmp_path):
     files = sorted(folder.iterdir())
     assert [f.name for f in files] == sorted([f"{run_name(run['run'])}.mcap" for run in runs] + ["demo.rrd", "report.html"])
     assert f"rerun {folder / 'demo.rrd'}" in result.stdout and "report.html" in result.stdout
+    rerun = Path(sys.executable).parent / "rerun"
+    verify = subprocess.run([str(rerun), "rrd", "verify", str(folder / "demo.rrd")], capture_output=True, text=True,
+                            timeout=300, env={**os.environ, "RERUN_ANALYTICS": "0"})
+    assert verify.returncode == 0, verify.stdout + verify.stderr
     square = read_recording(folder / "square-adaptive.mcap")
     assert square.metadata["summary"] == next(run["summary"] for run in runs if run["run"] == "square, adaptive")
