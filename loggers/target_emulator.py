@@ -9,7 +9,6 @@ generator, which makes the counts exact and reproducible; ``--report-json`` writ
 from __future__ import annotations
 
 import json
-import math
 import socket
 import sys
 import time
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.arguments import number
 from workbench.errors import InputError
 
 __all__ = ["FaultPlan", "plan_faults", "EmulatorReport", "emulate_target", "register"]
@@ -260,49 +260,19 @@ def register(commands) -> None:
     source.add_argument("--simulate", action="store_true", help="send a simulation of --experiment")
     emulate.add_argument("--experiment", choices=EXPERIMENTS, default="square", help="with --simulate (default: square)")
     emulate.add_argument("--controller", choices=("pid", "adaptive"), default="adaptive", help="with --simulate (default: adaptive)")
-    emulate.add_argument("--duration", type=_number("--duration", float), metavar="S",
+    emulate.add_argument("--duration", type=number("--duration", above=0), metavar="S",
                          help="seconds to send; the recording repeats (default: its length)")
-    emulate.add_argument("--rate-hz", type=_number("--rate-hz", float), metavar="HZ",
+    emulate.add_argument("--rate-hz", type=number("--rate-hz", above=0), metavar="HZ",
                          help="frames per second of each axis (default: the layout's rate_hz)")
-    emulate.add_argument("--first-seq", type=_number("--first-seq", int, minimum=0), default=0, metavar="N",
+    emulate.add_argument("--first-seq", type=number("--first-seq", kind=int, at_least=0), default=0, metavar="N",
                          help="sequence number of the first frame (default 0)")
     for name, what in (("drop", "not sent"), ("duplicate", "sent twice"), ("reorder", "sent after the next one"),
                        ("garbage", "preceded by a garbage datagram")):
-        emulate.add_argument(f"--{name}", type=_probability(f"--{name}"), default=0.0, metavar="P",
+        emulate.add_argument(f"--{name}", type=number(f"--{name}", at_least=0, below=1), default=0.0, metavar="P",
                              help=f"probability that a frame is {what} (default 0)")
     emulate.add_argument("--seed", type=int, default=0, help="seed of the fault plan (default 0)")
     emulate.add_argument("--report-json", type=Path, metavar="FILE", help="write what was sent and injected as JSON")
     emulate.set_defaults(run=_run_emulate)
-
-
-def _number(option: str, kind, *, minimum=None):
-    import argparse
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} must be a {'whole ' if kind is int else ''}number, got {text!r}") from None
-        if minimum is None and not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{option} must be > 0, got {text!r}")
-        if minimum is not None and value < minimum:
-            raise argparse.ArgumentTypeError(f"{option} must be >= {minimum}, got {text!r}")
-        return value
-    return parse
-
-
-def _probability(option: str):
-    import argparse
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} must be a probability in [0, 1), got {text!r}") from None
-        if not 0.0 <= value < 1.0:
-            raise argparse.ArgumentTypeError(f"{option} must be a probability in [0, 1), got {text!r}")
-        return value
-    return parse
 
 
 def _run_emulate(arguments) -> int:

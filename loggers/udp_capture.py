@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from loggers.frame_layout import unwrap_counter
+from workbench.arguments import number as number_argument
 from workbench.errors import InputError
 
 __all__ = ["CaptureSettings", "CaptureCounts", "capture_udp", "register", "parse_address"]
@@ -618,31 +619,17 @@ def register(commands) -> None:
     udp.add_argument("--bind", required=True, metavar="HOST:PORT", help="address to listen on (port 0: any free port)")
     udp.add_argument("--layout", required=True, type=Path, metavar="LAYOUT.toml", help="the frame layout (docs/capture.md)")
     udp.add_argument("-o", "--output", required=True, type=Path, metavar="OUT.mcap", help="the MCAP file to write")
-    udp.add_argument("--duration", type=_positive("--duration", float), metavar="S",
+    udp.add_argument("--duration", type=number_argument("--duration", above=0), metavar="S",
                      help="stop after S seconds (default: at SIGINT or SIGTERM)")
-    udp.add_argument("--socket-buffer", type=_positive("--socket-buffer", int), default=DEFAULT_SOCKET_BUFFER_BYTES,
+    udp.add_argument("--socket-buffer", type=number_argument("--socket-buffer", kind=int, above=0), default=DEFAULT_SOCKET_BUFFER_BYTES,
                      metavar="BYTES", help=f"receive buffer to ask the kernel for (default {DEFAULT_SOCKET_BUFFER_BYTES})")
-    udp.add_argument("--reorder-window", type=_positive("--reorder-window", int), default=DEFAULT_REORDER_WINDOW,
+    udp.add_argument("--reorder-window", type=number_argument("--reorder-window", kind=int, above=0), default=DEFAULT_REORDER_WINDOW,
                      metavar="FRAMES", help=f"frames of one axis a late frame may trail by (default {DEFAULT_REORDER_WINDOW})")
-    udp.add_argument("--status-interval", type=_positive("--status-interval", float), default=STATUS_INTERVAL_S,
+    udp.add_argument("--status-interval", type=number_argument("--status-interval", above=0), default=STATUS_INTERVAL_S,
                      metavar="S", help=f"seconds between status lines on stderr (default {STATUS_INTERVAL_S:g})")
     udp.add_argument("--view", action="store_true",
                      help="stream what is recorded to a rerun viewer (to OUT.rrd when there is no display)")
     udp.set_defaults(run=_run_capture)
-
-
-def _positive(option: str, kind):
-    import argparse
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{option} must be a {'whole ' if kind is int else ''}number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{option} must be > 0, got {text!r}")
-        return value
-    return parse
 
 
 def _run_capture(arguments) -> int:
@@ -653,12 +640,9 @@ def _run_capture(arguments) -> int:
     settings = CaptureSettings(host=host, port=port, layout=layout, output=arguments.output,
                                duration_s=arguments.duration, socket_buffer_bytes=arguments.socket_buffer,
                                reorder_window=arguments.reorder_window, status_interval_s=arguments.status_interval)
-    wrap_writer = None
-    if arguments.view:
+    def viewing(writer):
         from views.live import LiveViewer, ViewingWriter  # the command line sits on top of views
 
-        def wrap_writer(writer):
-            viewer = LiveViewer(layout.axes(), fallback=Path(arguments.output).with_suffix(".rrd"))
-            return ViewingWriter(writer, viewer)
-    capture_udp(settings, wrap_writer=wrap_writer)
+        return ViewingWriter(writer, LiveViewer(layout.axes(), fallback=Path(arguments.output).with_suffix(".rrd")))
+    capture_udp(settings, wrap_writer=viewing if arguments.view else None)
     return 0

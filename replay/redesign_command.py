@@ -8,6 +8,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from workbench.arguments import number
 from workbench.errors import InputError
 
 __all__ = ["register", "redesign_report", "AT_CHOICES"]
@@ -16,18 +17,6 @@ __all__ = ["register", "redesign_report", "AT_CHOICES"]
 AT_CHOICES = ("last-design", "last-excited", "end")
 #: Signals of the axis a redesign needs, on one time base.
 REQUIRED = ("ref", "pos", "force_cmd")
-
-
-def _number(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number, got {text!r}")
-        return value
-    return parse
 
 
 def register(commands) -> None:
@@ -46,14 +35,14 @@ def register(commands) -> None:
                         help="time of the estimate used, in s, or last-design (the last design the online controller "
                              "adopted; the default when the log has one), last-excited (the last sample the axis "
                              "moved; the default otherwise) or end")
-    parser.add_argument("--am1", type=_number("--am1"), metavar="A",
+    parser.add_argument("--am1", type=number("--am1"), metavar="A",
                         help="Am = 1 + am1 z^-1 + am2 z^-2 (default: the logged setting, else the paper's Table 3)")
-    parser.add_argument("--am2", type=_number("--am2"), metavar="B", help="see --am1")
+    parser.add_argument("--am2", type=number("--am2"), metavar="B", help="see --am1")
     parser.add_argument("--observer", default="online", metavar="SPEC",
                         help="A0: online (q^2, or q without integral action; default), roots:z1,z2,... or poly:1,c1,...")
     parser.add_argument("--integral", action=argparse.BooleanOptionalAction, default=None,
                         help="integral action R = (q - 1) R' (default: the logged setting)")
-    parser.add_argument("--load-step", type=_number("--load-step"), default=15.0, metavar="N",
+    parser.add_argument("--load-step", type=number("--load-step"), default=15.0, metavar="N",
                         help="step load force at the plant input for the rejection prediction, N (default 15)")
     parser.add_argument("--json", type=Path, required=True, metavar="OUT.json", help="write the report as JSON")
     parser.add_argument("-o", "--output", type=Path, metavar="NEW.mcap",

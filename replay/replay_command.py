@@ -1,7 +1,6 @@
 """``workbench replay``: rerun identifiers over a recording's logged signals and compare them (docs/replay.md)."""
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -10,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.arguments import number
 from workbench.errors import InputError
 
 __all__ = ["register", "replay_report", "trajectory_table", "DEFAULT_TRAIN_FRACTION"]
@@ -35,20 +35,10 @@ def register(commands) -> None:
     replay.add_argument("--json", type=Path, required=True, metavar="OUT.json", help="write the full report as JSON")
     replay.add_argument("--trajectories", type=Path, metavar="OUT.csv",
                         help="write θ̂(t) and its variances of every identifier as one CSV table")
-    replay.add_argument("--train-fraction", type=_fraction, default=DEFAULT_TRAIN_FRACTION, metavar="F",
+    replay.add_argument("--train-fraction", type=number("--train-fraction", above=0, below=1), default=DEFAULT_TRAIN_FRACTION, metavar="F",
                         help="leading fraction of the rows the final estimate is taken from; the rest is held out "
                              f"(default {DEFAULT_TRAIN_FRACTION})")
     replay.set_defaults(run=_run_replay)
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--train-fraction must be a number in (0, 1), got {text!r}") from None
-    if not (math.isfinite(value) and 0.0 < value < 1.0):
-        raise argparse.ArgumentTypeError(f"--train-fraction must be in (0, 1), got {text!r}")
-    return value
 
 
 def replay_report(recording, *, axis: str, specs: list, train_fraction: float, source: str = "") -> tuple:

@@ -1,7 +1,6 @@
 """``workbench sweep``: run the RLS and the guarded design over many recordings and grid settings."""
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 from pathlib import Path

@@ -216,7 +216,7 @@ def test_bounds_are_included_for_rls_and_a_failure_is_reported_not_fatal(square,
     (["--identifier", "rls:rho=1.5"], "rho must be in (0, 1], got '1.5'"),
     (["--identifier", "window:n=2.5"], "n must be a whole number >= 8"),
     (["--identifier", "lms"], "unknown identifier 'lms'; accepted: rls, kalman, ctrls, window, batch"),
-    (["--identifier", "batch", "--train-fraction", "1.2"], "--train-fraction must be in (0, 1)"),
+    (["--identifier", "batch", "--train-fraction", "1.2"], "--train-fraction must be a finite number > 0 and < 1"),
     (["--identifier", "batch", "--train-fraction", "0.999"], "each part needs at least"),
     (["--identifier", "batch", "--identifier", "batch"], "given twice"),
 ])

@@ -238,3 +238,26 @@ def save_rrd(runs: list, path, *, application_id: str = APPLICATION_ID) -> ViewL
     stream.flush()
     stream.disconnect()
     return layout
+
+
+def show_residuals(residuals: dict, axis: str, *, fallback, log) -> None:
+    """The force residuals of a diagnosis (``name -> (t s, residual N)``: nominal and augmented, and on a
+    --validate recording) as time series, in a spawned viewer or, without one, in the .rrd ``fallback``."""
+    import rerun.blueprint as rrb
+
+    names = list(residuals)
+    views = [rrb.TimeSeriesView(name=f"{axis.upper()} force residual, {name} (N)", contents=[f"/diagnosis/{name}/**"])
+             for name in names]
+    blueprint = rrb.Blueprint(rrb.Vertical(*views), collapse_panels=True)
+    import os
+
+    stream = open_stream(blueprint, spawn=bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")),
+                         fallback=fallback, log=log)
+    for index, name in enumerate(names):
+        t_s, residual = residuals[name]
+        t_ns = np.round(np.asarray(t_s) * 1e9).astype(np.int64)
+        send_series(stream, f"diagnosis/{name}/residual", t_ns, [np.asarray(residual)], [f"{name} residual"],
+                    [RUN_COLORS[index % len(RUN_COLORS)]])
+    stream.flush()
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        log(f"residual view written to {fallback} (open it with: rerun {fallback})")

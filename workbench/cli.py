@@ -39,6 +39,7 @@ COMMAND_MODULES = (
     "replay.redesign_command",
     "replay.replay_command",
     "replay.sweep_command",
+    "replay.diagnose_command",
 )
 
 

@@ -1,0 +1,44 @@
+"""Diagnosis speed: the EMPS recording (goal 5 s) and a 60 s two-axis simulated recording (goal 10 s); prints a table."""
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from shared_data import EMPS, REPOSITORY  # noqa: E402
+
+
+def main() -> None:
+    from loggers.mcap_reader import read_recording
+    from workbench.cli import main as cli
+    from workbench.diagnosis import diagnose
+    from workbench.effects import Effect
+    from workbench.simulation import SimulationSettings, simulate
+
+    rows = []
+    if (EMPS / "DATA_EMPS.mat").is_file():
+        with tempfile.TemporaryDirectory() as folder:
+            out = Path(folder) / "emps.mcap"
+            cli(["import", str(EMPS / "DATA_EMPS.mat"), "--map", str(REPOSITORY / "datasets/maps/emps.toml"), "-o", str(out)])
+            recording = read_recording(out)
+        diagnose(recording)  # warm
+        start = time.perf_counter()
+        diagnose(recording)
+        rows.append(("EMPS (24.8 s, 1 kHz)", time.perf_counter() - start, 5.0))
+    sim = simulate(SimulationSettings(experiment="prbs", controller="pid", duration_s=60.0))
+    real = simulate(SimulationSettings(experiment="prbs", controller="pid", duration_s=60.0,
+                                       effects=(Effect("coulomb_friction", {"Fc_N": 2.0}),)))
+    start = time.perf_counter()
+    diagnose(real, sim=sim)
+    rows.append(("60 s two-axis simulation, --sim", time.perf_counter() - start, 10.0))
+    start = time.perf_counter()
+    diagnose(real)
+    rows.append(("60 s two-axis simulation, foreign", time.perf_counter() - start, 10.0))
+    print(f"{'case':40s} {'time s':>8s} {'goal s':>8s} {'goal/time':>10s}")
+    for name, seconds, goal in rows:
+        print(f"{name:40s} {seconds:8.2f} {goal:8.1f} {goal / seconds:10.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+"""``workbench diagnose``: where a recording departs from its model and which catalogued physics explains it (docs/diagnosis.md)."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from workbench.errors import InputError
+
+__all__ = ["register"]
+
+
+def register(commands) -> None:
+    """Add ``diagnose`` to the ``commands`` sub-parsers."""
+    diagnose = commands.add_parser(
+        "diagnose", help="locate and name the physics a recording has and its model lacks",
+        description="Inverse dynamics of one axis (force command = M a + B v + effects) against a nominal model: "
+                    "the simulation's (--sim) or mass and viscous friction refitted; candidate effects of the "
+                    "catalogue are accepted only when they improve the held-out fit and an information criterion, "
+                    "exceed their Newey-West 95 %% interval and move at least 2 %% of the RMS force. Writes the "
+                    "report as JSON and, with --model-out, an augmented model file for workbench simulate --model.")
+    diagnose.add_argument("file", type=Path, metavar="REAL.mcap", help="recording with axis/pos and axis/force_cmd")
+    diagnose.add_argument("--sim", type=Path, metavar="SIM.mcap", help="simulation of the same experiment (its model is the nominal)")
+    diagnose.add_argument("--axis", default="x", help="axis to diagnose (default x)")
+    split = diagnose.add_mutually_exclusive_group()
+    split.add_argument("--train-fraction", type=_fraction, default=0.6, metavar="F",
+                       help="leading fraction fitted on; the rest is held out (default 0.6)")
+    split.add_argument("--validate", type=Path, metavar="OTHER.mcap", help="another recording held out as a whole")
+    diagnose.add_argument("--json", type=Path, required=True, metavar="OUT.json", help="write the report as JSON")
+    diagnose.add_argument("--model-out", type=Path, metavar="MODEL.toml", help="write the augmented model file")
+    diagnose.add_argument("--view", action="store_true",
+                          help="show the force residuals before and after in rerun (an .rrd beside OUT.json without a display)")
+    diagnose.set_defaults(run=_run)
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--train-fraction must be a number in [0.1, 0.95], got {text!r}") from None
+    if not (math.isfinite(value) and 0.1 <= value <= 0.95):
+        raise argparse.ArgumentTypeError(f"--train-fraction must be in [0.1, 0.95], got {text!r}")
+    return value
+
+
+def _read(path: Path, option: str):
+    from loggers.mcap_reader import read_recording
+
+    if not path.is_file():
+        raise InputError(f"{option}: no file {str(path)!r}")
+    return read_recording(path)
+
+
+def _run(arguments) -> int:
+    from workbench.diagnosis import diagnose
+    from workbench.files import replace_atomically
+
+    for path, option in ((arguments.json, "--json"), (arguments.model_out, "--model-out")):
+        if path is not None and not path.resolve().parent.is_dir():
+            raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")
+    recording = _read(arguments.file, "REAL.mcap")
+    sim = _read(arguments.sim, "--sim") if arguments.sim is not None else None
+    validate = _read(arguments.validate, "--validate") if arguments.validate is not None else None
+    result = diagnose(recording, axis=arguments.axis, sim=sim, train_fraction=arguments.train_fraction,
+                      validate=validate)
+    report = {"recording": str(arguments.file), **result.report}
+    text = json.dumps(report, indent=2) + "\n"
+    replace_atomically(arguments.json, lambda temporary: temporary.write_text(text), option="--json")
+    if arguments.model_out is not None:
+        model = result.model_toml()
+        replace_atomically(arguments.model_out, lambda temporary: temporary.write_text(model), option="--model-out")
+    if arguments.view:
+        from views.rerun_view import show_residuals
+
+        show_residuals(result.residuals, arguments.axis, fallback=arguments.json.with_suffix(".rrd"), log=print)
+    _summary(report)
+    return 0
+
+
+def _summary(report: dict) -> None:
+    fit = report["fit"]
+    print(f"axis {report['axis']}: relative force error on the held-out part "
+          f"{100 * fit['nominal']['rel_force_error_test']:.2f} % (nominal) -> "
+          f"{100 * fit['augmented']['rel_force_error_test']:.2f} % (augmented)")
+    for effect in report["effects"]:
+        values = ", ".join(f"{k}={v:.4g}" for k, v in effect["parameters"].items())
+        print(f"  effect {effect['id']}: {values} ({effect['where']})")
+    for entry in report["ambiguous"]:
+        print(f"  ambiguous: {' / '.join(entry['ids'])}")
+    for entry in report["unexplained"]:
+        print(f"  unexplained: {entry['rms_N']:.3g} N RMS, {entry['where']}")
+    if not report["effects"] and not report["unexplained"]:
+        print("  nothing found beyond the nominal model")

@@ -1,0 +1,164 @@
+"""``workbench diagnose``: EMPS against the published reference, this table against --sim, a hand-made foreign axis, bad input."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from workbench.diagnosis import diagnose
+from workbench.effects import Effect
+from workbench.errors import InputError
+from workbench.recording import Channel, Recording
+from workbench.simulation import SimulationSettings, simulate
+
+from shared_data import EMPS, REPOSITORY  # noqa: E402
+
+EMPS_MAP = REPOSITORY / "datasets" / "maps" / "emps.toml"
+needs_emps = pytest.mark.skipif(not (EMPS / "DATA_EMPS.mat").is_file(), reason=f"EMPS data not in {EMPS}")
+# published IDIM-LS values (Janot, Gautier & Brunot 2019; the data set's README)
+PUBLISHED = {"M": 95.1089, "Fv": 203.5034, "Fc": 20.3935, "offset": -3.1648}
+
+
+def _emps(tmp_path_factory, name):
+    from loggers.lab_import import import_lab_export
+    from loggers.mcap_reader import read_recording
+    from workbench.cli import main
+
+    folder = tmp_path_factory.mktemp("emps")
+    out = folder / f"{name}.mcap"
+    assert main(["import", str(EMPS / f"{name}.mat"), "--map", str(EMPS_MAP), "-o", str(out)]) == 0
+    return out, read_recording(out)
+
+
+@pytest.fixture(scope="module")
+def emps(tmp_path_factory):
+    return _emps(tmp_path_factory, "DATA_EMPS"), _emps(tmp_path_factory, "DATA_EMPS_PULSES")
+
+
+@needs_emps
+def test_emps_finds_coulomb_and_offset_within_5_percent_and_the_pulses_error_falls(emps, tmp_path, capsys):
+    from workbench.cli import main
+
+    (estimation_path, _), (pulses_path, _) = emps
+    out = tmp_path / "emps.json"
+    model = tmp_path / "emps.toml"
+    assert main(["diagnose", str(estimation_path), "--validate", str(pulses_path), "--json", str(out),
+                 "--model-out", str(model)]) == 0
+    report = json.loads(out.read_text())
+    effects = {e["id"]: e for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction", "load_force"}
+    nominal = report["nominal"]
+    assert nominal["moving_mass_kg"] == pytest.approx(PUBLISHED["M"], rel=0.05)
+    assert nominal["viscous_friction_N_s_per_m"] == pytest.approx(PUBLISHED["Fv"], rel=0.05)
+    assert effects["coulomb_friction"]["parameters"]["Fc_N"] == pytest.approx(PUBLISHED["Fc"], rel=0.05)
+    # offset in the command = −load_force (M dv/dt = F − B v + f_effects)
+    assert -effects["load_force"]["parameters"]["F_N"] == pytest.approx(PUBLISHED["offset"], rel=0.05)
+    for effect in effects.values():
+        for name, (low, high) in effect["ci95"].items():
+            assert low < effect["parameters"][name] < high
+    fit = report["fit"]
+    assert fit["nominal"]["rel_force_error_test"] > 0.15
+    assert fit["augmented"]["rel_force_error_test"] <= 0.065
+    assert fit["augmented"]["test"] > fit["nominal"]["test"]
+    from workbench.model_file import read_model
+    table, model_effects = read_model(model)
+    assert table.x.moving_mass_kg == pytest.approx(nominal["moving_mass_kg"])
+    assert {e.name for e in model_effects} == {"coulomb_friction", "load_force"}
+
+
+@pytest.fixture(scope="module")
+def circle_sim():
+    return simulate(SimulationSettings(experiment="circle", controller="adaptive"))
+
+
+def test_table_coulomb_friction_added_by_effect_is_found_against_sim(circle_sim, tmp_path):
+    real = simulate(SimulationSettings(experiment="circle", controller="adaptive", position_noise_m=2e-7, seed=1,
+                                       effects=(Effect("coulomb_friction", {"Fc_N": 3.0}),)))
+    result = diagnose(real, sim=circle_sim)
+    effects = {e["id"]: e for e in result.report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["parameters"]["Fc_N"] == pytest.approx(3.0, rel=0.1)
+    fit = result.report["fit"]
+    assert fit["augmented"]["test"] > fit["nominal"]["test"] + 20
+    # the look-up table's ripple is in both recordings: not a finding
+    assert not any(e["id"] == "force_ripple" for e in result.report["effects"])
+    path = tmp_path / "model.toml"
+    path.write_text(result.model_toml())
+    from workbench.model_file import read_model
+    table, model_effects = read_model(path)
+    assert [e.name for e in model_effects] == ["coulomb_friction"]
+    rerun = simulate(SimulationSettings(experiment="circle", controller="adaptive", effects=model_effects), table=table)
+    assert np.isfinite(rerun.signal("x/force_cmd")).all()
+
+
+def test_table_load_force_against_sim(circle_sim):
+    real = simulate(SimulationSettings(experiment="circle", controller="adaptive", position_noise_m=2e-7, seed=1,
+                                       effects=(Effect("load_force", {"F_N": 4.0}),)))
+    effects = {e["id"]: e for e in diagnose(real, sim=circle_sim).report["effects"]}
+    assert set(effects) == {"load_force"}
+    assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(4.0, rel=0.05)
+
+
+def test_table_null_case_reports_nothing(circle_sim):
+    real = simulate(SimulationSettings(experiment="circle", controller="adaptive", position_noise_m=2e-7, seed=1))
+    report = diagnose(real, sim=circle_sim).report
+    assert report["effects"] == []
+    assert report["unexplained"] == []
+
+
+def _foreign(seed=0, duration=20.0, rate=1000.0, Fc=1.5, noise=0.05):
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(duration * rate)) / rate
+    x = 0.05 * np.sin(2 * np.pi * 0.4 * t) + 0.02 * np.sin(2 * np.pi * 1.1 * t + 1.0)
+    v = np.gradient(x, t)
+    a = np.gradient(v, t)
+    M, B = 2.0, 5.0
+    force = M * a + B * v + Fc * np.sign(v) + noise * rng.standard_normal(t.size)
+    position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
+    t_ns = np.round(t * 1e9).astype(np.int64)
+    channel = Channel("x/position_loop", t_ns, {"x/pos": position, "x/force_cmd": force}, {"x/pos": "m", "x/force_cmd": "N"})
+    return Recording({"x/position_loop": channel})
+
+
+def test_foreign_mass_damper_with_coulomb_by_hand():
+    report = diagnose(_foreign()).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["parameters"]["Fc_N"] == pytest.approx(1.5, rel=0.1)
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(2.0, rel=0.05)
+    assert report["nominal"]["viscous_friction_N_s_per_m"] == pytest.approx(5.0, rel=0.1)
+
+
+def test_foreign_without_coulomb_reports_nothing():
+    report = diagnose(_foreign(Fc=0.0)).report
+    assert report["effects"] == []
+
+
+def _recording(position, force, rate=1000.0):
+    t_ns = np.round(np.arange(position.size) / rate * 1e9).astype(np.int64)
+    signals = {"x/pos": position}
+    units = {"x/pos": "m"}
+    if force is not None:
+        signals["x/force_cmd"] = force
+        units["x/force_cmd"] = "N"
+    return Recording({"x/position_loop": Channel("x/position_loop", t_ns, signals, units)})
+
+
+@pytest.mark.parametrize("case, words", [
+    ("short", "too short"), ("no_force", "x/force_cmd"), ("constant", "nothing to learn from")])
+def test_bad_input_says_what_the_data_lacks(case, words):
+    n = 500 if case == "short" else 5000
+    t = np.arange(n) / 1000.0
+    position = np.zeros(n) if case == "constant" else 0.01 * np.sin(2 * np.pi * t)
+    force = None if case == "no_force" else np.cos(2 * np.pi * t)
+    with pytest.raises(InputError, match=words):
+        diagnose(_recording(position, force))
+
+
+def test_cli_bad_input_exit_2_and_no_output(tmp_path, capsys):
+    from workbench.cli import main
+
+    out = tmp_path / "out.json"
+    assert main(["diagnose", str(tmp_path / "missing.mcap"), "--json", str(out)]) == 2
+    assert "no file" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,0 +1,994 @@
+"""Mismatch diagnosis: where a recording departs from its model, which catalogued physics explains it, and by how much.
+
+The method (docs/diagnosis.md) is inverse dynamics on filtered, decimated data: the force command of
+one axis is written as ``F = M·a + B·v + c_lag·jerk + Σ terms`` with every term linear in its
+coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocity, a step time — are
+searched on a grid or by a spectrum and then held). Candidates of the effect catalogue
+(:mod:`workbench.effects`) are added by forward selection; a term is accepted only when it lowers the
+held-out error (a split that respects time, or another recording), lowers an information criterion
+computed with the effective number of samples of the correlated residual, is larger than its
+Newey–West (HAC) 95 % interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
+What remains is described as unexplained residual (frequency, position, velocity, time) in N.
+
+Signs follow the plant, ``M dv/dt = g·F − B v + f_effects``: the force command is
+``F = (M a + B v − f_effects)/g``, so a ``load_force`` F_N appears in the command as ``−F_N`` and a
+Coulomb friction as ``+Fc·sign(v)``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import signal as sp_signal
+from scipy import stats
+
+from workbench.errors import InputError
+
+__all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "KinematicData", "prepare"]
+
+#: a term (or an unexplained residual) is reported only when its RMS force is at least this share of the RMS force command
+MINIMUM_FORCE_SHARE = 0.02
+#: two candidates whose (nominal-projected) regressors have |cosine| above this cannot be told apart
+AMBIGUITY_COSINE = 0.95
+#: shortest recording, in samples of the decimated data, and in seconds
+MINIMUM_ROWS = 200
+MINIMUM_DURATION_S = 2.0
+#: decimated rate aimed at, Hz (the filter cutoff is the decimated Nyquist frequency)
+TARGET_RATE_HZ = 100.0
+#: samples trimmed at each end (filter transients), in s
+EDGE_S = 0.05
+MAX_TERMS = 8
+#: the Stribeck velocity is searched up to this share of the median speed of motion
+STRIBECK_SPEED_SHARE = 0.25
+#: a narrow spectral peak of the final residual is reported from this frequency up (slower: the motion's own period)
+MINIMUM_PEAK_HZ = 2.0
+MAX_RIPPLES = 4
+#: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
+CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
+              "mass_change", "command_delay", "force_gain", "step_disturbance")
+
+
+# --- data ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class KinematicData:
+    """One axis, filtered and decimated: rows at ``rate_hz``.
+
+    ``t`` (N,) s; ``x`` m, ``v`` m/s, ``a`` m/s², ``jerk`` m/s³ from a zero-phase 4th-order Butterworth
+    of the position at ``cutoff_hz`` and central differences; ``force`` the force command (same filter);
+    ``other`` (N, 2) the other axis's velocity and acceleration, or None; ``period_s`` the original
+    sample period.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    jerk: np.ndarray
+    force: np.ndarray
+    other: np.ndarray | None
+    rate_hz: float
+    cutoff_hz: float
+    period_s: float
+    decimation: int
+
+
+def _find_channel(recording, axis: str, what: str):
+    pos, force = f"{axis}/pos", f"{axis}/force_cmd"
+    for channel in recording.channels.values():
+        if pos in channel.signals and force in channel.signals:
+            return channel
+    present = sorted({k for c in recording.channels.values() for k in c.signals if k.startswith(f"{axis}/")})
+    missing = [k for k in (pos, force) if k not in present] or ["both on one channel"]
+    raise InputError(f"{what}: the diagnosis needs {pos} and {force} on one channel at a known rate; missing "
+                     f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'})")
+
+
+def prepare(recording, axis: str = "x", *, what: str = "recording") -> KinematicData:
+    """Filter, differentiate and decimate ``axis`` of ``recording``; InputError says what the data lacks."""
+    channel = _find_channel(recording, axis, what)
+    t_ns = np.asarray(channel.t_ns)
+    if t_ns.size < 20:
+        raise InputError(f"{what}: {t_ns.size} samples is too short; the diagnosis needs at least "
+                         f"{MINIMUM_DURATION_S:g} s and {MINIMUM_ROWS} rows at about {TARGET_RATE_HZ:g} Hz")
+    steps = np.diff(t_ns)
+    if np.any(steps <= 0):
+        raise InputError(f"{what}: the time stamps of {channel.name} do not increase; a known rate is needed")
+    period = float(np.median(steps)) / 1e9
+    position = np.asarray(channel[f"{axis}/pos"], dtype=float)
+    force = np.asarray(channel[f"{axis}/force_cmd"], dtype=float)
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(force))):
+        raise InputError(f"{what}: {axis}/pos or {axis}/force_cmd holds NaN or inf")
+    duration = (t_ns[-1] - t_ns[0]) / 1e9
+    rate = 1.0 / period
+    decimation = max(1, int(rate // TARGET_RATE_HZ))
+    rows = t_ns.size // decimation
+    if duration < MINIMUM_DURATION_S or rows < MINIMUM_ROWS:
+        raise InputError(f"{what}: {duration:.3g} s ({t_ns.size} samples) is too short; the diagnosis needs at least "
+                         f"{MINIMUM_DURATION_S:g} s and {MINIMUM_ROWS} rows at about {TARGET_RATE_HZ:g} Hz")
+    if np.ptp(position) <= 0 or np.ptp(force) <= 0:
+        lacking = "the position is constant" if np.ptp(position) <= 0 else "the force command is constant"
+        raise InputError(f"{what}: {lacking}; nothing to learn from (the axis must move under a varying force)")
+    steps_x = np.abs(np.diff(position))
+    resolution = float(np.min(steps_x[steps_x > 0])) if np.any(steps_x > 0) else 0.0
+    if np.ptp(position) < 50 * max(resolution, 1e-12) or np.count_nonzero(steps_x) < 0.02 * steps_x.size:
+        raise InputError(f"{what}: {axis}/pos barely moves ({np.ptp(position):.3g} m over {duration:.3g} s); "
+                         "nothing to learn from (the axis must move)")
+    cutoff = rate / (2 * decimation) if decimation > 1 else 0.2 * rate
+    b, a = sp_signal.butter(4, min(cutoff / (rate / 2), 0.99))
+    others = []
+    other_axis = {"x": "y", "y": "x"}.get(axis)
+    if other_axis is not None:
+        key = f"{other_axis}/pos"
+        if key in channel.signals:
+            others.append(np.asarray(channel[key], dtype=float))
+        else:
+            for c in recording.channels.values():
+                if key in c.signals and np.array_equal(c.t_ns, t_ns):
+                    others.append(np.asarray(c[key], dtype=float))
+                    break
+    stack = np.vstack([position, force] + others)
+    filtered = sp_signal.filtfilt(b, a, stack, axis=1)
+    xf = filtered[0]
+    v = np.gradient(xf, period)
+    acc = np.gradient(v, period)
+    jerk = np.gradient(acc, period)
+    columns = [xf, v, acc, jerk, filtered[1]]
+    if others:
+        ov = np.gradient(filtered[2], period)
+        columns += [ov, np.gradient(ov, period)]
+    full = np.vstack(columns + [(t_ns - t_ns[0]) / 1e9])
+    if decimation > 1:
+        decimated = sp_signal.decimate(full[:-1], decimation, ftype="fir", zero_phase=True, axis=1)
+        time = full[-1][::decimation][: decimated.shape[1]]
+    else:
+        decimated, time = full[:-1], full[-1]
+    edge = max(1, int(round(EDGE_S * rate / decimation)))
+    keep = slice(edge, decimated.shape[1] - edge)
+    d = decimated[:, keep]
+    if np.sqrt(np.mean(d[1] ** 2)) <= 0:
+        raise InputError(f"{what}: the axis does not move; nothing to learn from")
+    return KinematicData(t=time[keep] + t_ns[0] / 1e9, x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
+                         other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
+                         period_s=period, decimation=decimation)
+
+
+# --- statistics ---------------------------------------------------------------------------------------------
+
+
+def _lags(n: int) -> int:
+    """Newey–West bandwidth: the usual 4(n/100)^(2/9), at least n^(1/3) (closed-loop residuals are long-correlated)."""
+    return int(max(4 * (n / 100) ** (2 / 9), n ** (1 / 3)))
+
+
+def _fit(X: np.ndarray, y: np.ndarray):
+    coefficients, *_ = np.linalg.lstsq(X, y, rcond=None)
+    return coefficients, y - X @ coefficients
+
+
+def _hac_covariance(X: np.ndarray, residual: np.ndarray) -> np.ndarray:
+    """Newey–West (Bartlett) covariance of the least-squares coefficients."""
+    n = X.shape[0]
+    L = _lags(n)
+    u = X * residual[:, None]
+    S = u.T @ u
+    for lag in range(1, L + 1):
+        G = u[lag:].T @ u[:-lag]
+        S += (1 - lag / (L + 1)) * (G + G.T)
+    bread = np.linalg.pinv(X.T @ X)
+    return bread @ S @ bread
+
+
+def _effective_samples(residual: np.ndarray) -> float:
+    """n divided by the integrated autocorrelation time (Bartlett weights, Newey–West bandwidth)."""
+    n = residual.size
+    r = residual - residual.mean()
+    variance = float(r @ r) / n
+    if variance <= 0:
+        return float(n)
+    L = _lags(n)
+    tau = 1.0 + 2 * sum((1 - k / (L + 1)) * float(r[k:] @ r[:-k]) / (n * variance) for k in range(1, L + 1))
+    return float(n / max(tau, 1.0))
+
+
+def _bic(residual: np.ndarray, parameters: int, n_eff: float) -> float:
+    return n_eff * math.log(max(float(residual @ residual) / residual.size, 1e-300)) + parameters * math.log(n_eff)
+
+
+def _delta(function, coefficients: np.ndarray, covariance: np.ndarray) -> tuple:
+    """Values and standard errors of ``function(coefficients)`` (a dict of floats) by the delta method."""
+    values = function(coefficients)
+    names = list(values)
+    jacobian = np.zeros((len(names), coefficients.size))
+    for j in range(coefficients.size):
+        h = 1e-6 * max(1.0, abs(coefficients[j]))
+        shifted = coefficients.copy()
+        shifted[j] += h
+        moved = function(shifted)
+        jacobian[:, j] = [(moved[name] - values[name]) / h for name in names]
+    variances = np.einsum("ij,jk,ik->i", jacobian, covariance, jacobian)
+    return values, {name: math.sqrt(max(v, 0.0)) for name, v in zip(names, variances)}
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values.size else 0.0
+
+
+def _fit_percent(force: np.ndarray, predicted: np.ndarray) -> float:
+    spread = np.linalg.norm(force - force.mean())
+    return float(100 * (1 - np.linalg.norm(force - predicted) / spread)) if spread > 0 else float("nan")
+
+
+def _relative_error(force: np.ndarray, predicted: np.ndarray) -> float:
+    norm = np.linalg.norm(force)
+    return float(np.linalg.norm(force - predicted) / norm) if norm > 0 else float("nan")
+
+
+# --- candidate terms ----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Term:
+    """One candidate: an effect id, its regressor columns (N, k) on the stacked rows, and how its
+    coefficients become the effect's SI parameters (``parameters(coefficients, context) -> dict``)."""
+
+    id: str
+    columns: np.ndarray
+    parameters: object
+    where: str
+    explanation: str
+    shape: dict = field(default_factory=dict)
+
+
+def _sign(v: np.ndarray, floor: float) -> np.ndarray:
+    """sign(v) with a linear zone of half-width ``floor`` (the velocity noise), for samples near rest."""
+    return np.clip(v / floor, -1.0, 1.0) if floor > 0 else np.sign(v)
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """The stacked rows all terms are evaluated on (training, test and, with --sim, the simulation's rows)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    jerk: np.ndarray
+    force: np.ndarray
+    velocity_floor: float
+    mass: float
+
+
+def _rows(parts: list, mass: float) -> _Rows:
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    v = cat("v")
+    floor = 0.005 * float(np.percentile(np.abs(v), 99))
+    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, mass)
+
+
+def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude: list) -> tuple | None:
+    """The period (m) of the strongest sinusoid of ``residual`` against position (least-squares spectrum
+    over moving samples), or None. Periods shorter than what the filter passes at the typical speed are skipped."""
+    moving = mask & (np.abs(rows.v) > 5 * rows.velocity_floor)
+    if np.count_nonzero(moving) < 50:
+        return None
+    x, r = rows.x[moving], residual[moving] - residual[moving].mean()
+    span = float(np.ptp(x))
+    speed = float(np.percentile(np.abs(rows.v[moving]), 50))
+    shortest = max(2.5 * float(np.percentile(np.abs(rows.v[moving]), 10)) / rows_cutoff(rows), span / 100, 1e-5)
+    if span < 2 * shortest:
+        return None
+    periods = np.geomspace(shortest, span / 1.5, 800)
+    chunk = 100
+    power = np.empty(periods.size)
+    speeds = np.abs(rows.v[moving])
+    cutoff = rows_cutoff(rows)
+    for start in range(0, periods.size, chunk):
+        block = periods[start:start + chunk, None]
+        visible = speeds[None, :] < 0.4 * cutoff * block  # the ripple's time frequency passes the filter
+        phase = np.exp(-2j * np.pi * x[None, :] / block) * visible
+        power[start:start + chunk] = np.abs(phase @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
+    for period in exclude:
+        power[np.abs(np.log(periods / period)) < 0.03] = 0.0
+    best = int(np.argmax(power))
+    if power[best] <= 0:
+        return None
+    # refine on a fine grid around the peak
+    fine = np.linspace(periods[max(best - 2, 0)], periods[min(best + 2, periods.size - 1)], 60)
+    visible = speeds[None, :] < 0.4 * cutoff * fine[:, None]
+    fine_power = np.abs((np.exp(-2j * np.pi * x[None, :] / fine[:, None]) * visible) @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
+    return float(fine[int(np.argmax(fine_power))]), float(np.median(power))
+
+
+_CUTOFF = {}
+
+
+def rows_cutoff(rows: _Rows) -> float:
+    return _CUTOFF.get(id(rows), 50.0)
+
+
+def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: list, *, with_sim: bool,
+                real: np.ndarray, lag_in_nominal: bool, step_rows: np.ndarray | None = None) -> list:
+    """The terms to try next, given the current residual."""
+    names = [term.id for term in accepted]
+    floor = rows.velocity_floor
+    on = real.astype(float)  # candidate terms act on the real rows only (zero on the simulation's)
+    sgn = _sign(rows.v, floor)
+    terms = []
+    if "coulomb_friction" not in names and "stribeck_friction" not in names:
+        terms.append(Term("coulomb_friction", (sgn * on)[:, None], lambda c, _: {"Fc_N": c[0]},
+                          "velocity: a step of the force at every reversal",
+                          "a force of constant size opposing the motion (dry friction)"))
+    if "coulomb_friction" in names and "stribeck_friction" not in names:
+        # a Stribeck effect lives at low speed: vs is searched below STRIBECK_SPEED_SHARE of the median speed of
+        # motion (a friction-speed curve bent at operating speeds is outside the catalogue: it stays unexplained)
+        moving = np.abs(rows.v[train & real])
+        moving = moving[moving > 5 * floor]
+        best = None
+        if moving.size > 20:
+            top = STRIBECK_SPEED_SHARE * float(np.median(moving))
+            for vs in np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 8):
+                column = ((np.exp(-(rows.v / vs) ** 2) * sgn) * on)[:, None]
+                c, r = _fit(column[train], residual[train])
+                ssr = float(r @ r)
+                if best is None or ssr < best[0]:
+                    best = (ssr, vs, column)
+        if best is not None:
+            _, vs, column = best
+            index = names.index("coulomb_friction")
+
+            def parameters(c, context, vs=vs, index=index):
+                fc = context["coefficients"][index][0]
+                return {"Fc_N": fc, "Fs_N": fc + c[0], "vs_m_s": vs}
+            terms.append(Term("stribeck_friction", column, parameters,
+                              f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s",
+                              "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs}))
+    if "load_force" not in names and "position_spring" not in names:
+        terms.append(Term("load_force", (-on)[:, None], lambda c, _: {"F_N": c[0]},
+                          "everywhere: a constant offset of the force command",
+                          "a constant force on the mover (gravity on an incline, cable drag, a drive offset)"))
+    if "position_spring" not in names:
+        if "load_force" in names:
+            terms.append(Term("position_spring", (rows.x * on)[:, None],
+                              lambda c, _: {"k_N_per_m": c[0], "x0_m": 0.0},
+                              "position: a force growing linearly with x",
+                              "a spring to the frame (cable carrier); its rest position is folded into the load force"))
+        else:
+            # the spring's rest position is a constant, which is the load force's column: the spring is
+            # tested on x alone, with its rest position at the mean position of the training rows
+            centre = float(np.mean(rows.x[train & real]))
+            terms.append(Term("position_spring", ((rows.x - centre) * on)[:, None],
+                              lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre},
+                              "position: a force growing linearly with x",
+                              "a spring to the frame (cable carrier); a rest position away from the mean position "
+                              "is indistinguishable from a constant load and is reported as load_force"))
+    ripples = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
+    if len(ripples) < MAX_RIPPLES:
+        found = _spatial_period(rows, residual, train & real, ripples)
+        if found is not None:
+            period = found[0]
+            angle = 2 * np.pi * rows.x / period
+            columns = np.column_stack([-np.sin(angle), -np.cos(angle)]) * on[:, None]
+
+            def parameters(c, _):
+                return {"period_m": period, "amplitude_N": float(math.hypot(c[0], c[1])),
+                        "phase_rad": float(math.atan2(c[1], c[0]))}
+            terms.append(Term("force_ripple", columns, parameters,
+                              f"position: period {period * 1e3:.4g} mm (spatial spectrum of the residual)",
+                              "a force that repeats with position (cogging, magnet or screw pitch, a look-up table's error)",
+                              {"period_m": period}))
+    if with_sim and "mass_change" not in names:
+        terms.append(Term("mass_change", (rows.a * on)[:, None], lambda c, _: {"dM_kg": c[0]},
+                          "acceleration: the force command scales with a",
+                          "the moving mass differs from the simulation's (a payload)"))
+    if with_sim and "command_delay" not in names:
+        terms.append(Term("command_delay", (rows.jerk * on)[:, None],
+                          lambda c, context: {"delay_s": c[0] / context["mass"]},
+                          "time: the force leads the motion (jerk term)",
+                          "a transport delay or lag between the command and the force, beyond the nominal sub-sample lag"))
+    if with_sim and "force_gain" not in names:
+        terms.append(Term("force_gain", (rows.force_nominal * on)[:, None] if hasattr(rows, "force_nominal") else
+                          (rows.a * rows.mass * on)[:, None],
+                          lambda c, _: {"gain": 1.0 / (1.0 + c[0])},
+                          "force magnitude: the command scales with the whole model force",
+                          "the drive gives a different force per command than the model (force constant)"))
+    if "step_disturbance" not in names:
+        step = _step_candidate(rows, residual, train & real, on if step_rows is None else on * step_rows)
+        if step is not None:
+            terms.append(step)
+    return terms
+
+
+def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
+    """A step of the force at an unknown time (change-point scan of the residual mean), unless a
+    ramp in time (drifting offset or friction) explains the residual as well."""
+    index = np.flatnonzero(mask)
+    if index.size < 40:
+        return None
+    t = rows.t[index]
+    # what a function of velocity explains is not a step in time (friction that depends on speed)
+    _, _, _, bins = _binned(rows.v[index], residual[index], 12)
+    indicator = np.zeros((index.size, bins.max() + 1))
+    indicator[np.arange(index.size), bins] = 1.0
+    _, r = _fit(indicator, residual[index])
+    n = r.size
+    tail = np.cumsum(r[::-1])[::-1]  # sum from k to the end
+    k = np.arange(n)
+    after = n - k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = tail**2 * n / (np.maximum(k, 1) * np.maximum(after, 1))
+    margin = max(5, n // 20)
+    gain[:margin] = 0
+    gain[-margin:] = 0
+    best = int(np.argmax(gain))
+    if gain[best] <= 0:
+        return None
+    ramps = np.column_stack([t - t.mean(), (t - t.mean()) * _sign(rows.v[index], rows.velocity_floor),
+                             (t - t.mean()) * rows.v[index]])
+    ramp_gain = max(float((c @ r) ** 2 / (c @ c)) for c in ramps.T if c @ c > 0)
+    if gain[best] < 1.5 * ramp_gain:
+        return None
+    t_s = float(t[best])
+    column = (-(rows.t >= t_s).astype(float)) * on
+    return Term("step_disturbance", column[:, None], lambda c, _: {"F_N": c[0], "t_s": t_s},
+                f"time: from t = {t_s:.3f} s", "a force that switches on at one instant (a load picked up, a collision)",
+                {"t_s": t_s})
+
+
+# --- the diagnosis -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """The result of :func:`diagnose`: ``report`` (JSON-compatible), the residuals before and after
+    (``residuals``: name -> (t s, residual N) on the held-out rows and the training rows) and the
+    augmented model (:meth:`model_toml`)."""
+
+    report: dict
+    axis: str
+    nominal_axis: dict
+    model_effects: tuple
+    residuals: dict
+    notes: tuple = ()
+
+    def model_toml(self) -> str:
+        """The augmented model file (docs/model-file.md): the nominal mass and viscous friction of the axis
+        and every accepted effect (ambiguous terms as chosen, with a comment)."""
+        lines = ["# augmented model written by workbench diagnose (docs/diagnosis.md)"]
+        lines += [f"# {note}" for note in self.notes]
+        lines.append(f"[axes.{self.axis}]")
+        for key, value in self.nominal_axis.items():
+            lines.append(f"{key} = {_toml_number(value)}")
+        for effect in self.model_effects:
+            lines.append("")
+            if effect.get("comment"):
+                lines.append(f"# {effect['comment']}")
+            lines.append("[[effects]]")
+            lines.append(f'name = "{effect["id"]}"')
+            lines.append(f'axis = "{self.axis}"')
+            for key, value in effect["parameters"].items():
+                lines.append(f"{key} = {_toml_number(value)}")
+        return "\n".join(lines) + "\n"
+
+
+def _toml_number(value: float) -> str:
+    return repr(float(value))
+
+
+def _simulation_nominal(sim, axis: str) -> dict:
+    """Mass, viscous friction, force gain and the force effects of ``axis`` from a simulation's metadata."""
+    metadata = sim.metadata
+    table = metadata.get("table", {})
+    parameters = table.get(axis) if isinstance(table, dict) else None
+    if not isinstance(parameters, dict) or "moving_mass_kg" not in parameters:
+        raise InputError(f"--sim: the recording's metadata has no table parameters of axis {axis} "
+                         "(a recording made by workbench simulate is needed)")
+    mass = float(parameters["moving_mass_kg"])
+    viscous = float(parameters.get("viscous_friction_N_s_per_m", 0.0))
+    gain = 1.0
+    effects = []
+    for entry in metadata.get("effects", []) or []:
+        if entry.get("axis", "x") != axis:
+            continue
+        name, values = entry.get("name"), dict(entry.get("parameters", {}))
+        if name == "mass_change":
+            mass += float(values.get("dM_kg", 0.0))
+        elif name == "force_gain":
+            gain *= float(values.get("gain", 1.0))
+        else:
+            effects.append((name, values))
+    return {"mass": mass, "viscous": viscous, "gain": gain, "effects": effects,
+            "pole_pitch_m": float(parameters.get("pole_pitch_m", 0.0)) or None}
+
+
+def _known_effect_force(name: str, values: dict, data: KinematicData, floor: float) -> np.ndarray:
+    """The force command share (N) of a known force effect: −f_effect (the command must overcome it)."""
+    sgn = _sign(data.v, floor)
+    if name == "coulomb_friction":
+        return values["Fc_N"] * sgn
+    if name == "stribeck_friction":
+        return (values["Fc_N"] + (values["Fs_N"] - values["Fc_N"]) * np.exp(-(data.v / values["vs_m_s"]) ** 2)) * sgn
+    if name == "force_ripple":
+        return -values["amplitude_N"] * np.sin(2 * np.pi * data.x / values["period_m"] + values.get("phase_rad", 0.0))
+    if name == "load_force":
+        return -values["F_N"] * np.ones_like(data.x)
+    if name == "position_spring":
+        return values["k_N_per_m"] * (data.x - values.get("x0_m", 0.0))
+    if name == "step_disturbance":
+        return -values["F_N"] * (data.t - data.t[0] >= values["t_s"])
+    return np.zeros_like(data.x)  # command_delay: part of the nominal lag
+
+
+def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.6, validate=None) -> Diagnosis:
+    """Diagnose ``axis`` of ``recording`` against its nominal model (see the module docstring).
+
+    Parameters
+    ----------
+    recording : the real (or foreign) :class:`~workbench.recording.Recording`, with ``axis/pos`` and
+        ``axis/force_cmd`` on one channel.
+    sim : a simulation of the same experiment (its metadata gives the nominal model), or None to refit
+        mass and viscous friction in the units of the force command.
+    train_fraction : leading fraction of ``recording`` that terms are fitted on; the rest is held out.
+    validate : another recording of the same axis used as the held-out part instead (then the whole of
+        ``recording`` is the training part).
+
+    Raises :class:`InputError` when the data cannot support a diagnosis (too short, no force command,
+    constant position) or an argument is out of range.
+    """
+    if axis not in ("x", "y") and not isinstance(axis, str):
+        raise InputError(f"--axis must be a name like x or y, got {axis!r}")
+    if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
+        raise InputError(f"--train-fraction must be in [0.1, 0.95], got {train_fraction!r}")
+    real = prepare(recording, axis, what="recording")
+    held = prepare(validate, axis, what="--validate") if validate is not None else None
+    if held is not None:
+        parts = [real, held]
+        train = np.r_[np.ones(real.t.size, bool), np.zeros(held.t.size, bool)]
+    else:
+        split = int(round(train_fraction * real.t.size))
+        if split < MINIMUM_ROWS // 2 or real.t.size - split < MINIMUM_ROWS // 4:
+            raise InputError(f"recording: {real.t.size} rows split at {train_fraction:g} leaves too few rows to "
+                             "train or to test; use a longer recording or --validate")
+        parts = [real]
+        train = np.arange(real.t.size) < split
+    test = ~train
+    is_real = np.ones(train.size, bool)
+    nominal_info = None
+    sim_data = None
+    if sim is not None:
+        nominal_info = _simulation_nominal(sim, axis)
+        sim_data = prepare(sim, axis, what="--sim")
+        parts.append(sim_data)
+        train = np.r_[train, np.ones(sim_data.t.size, bool)]
+        test = np.r_[test, np.zeros(sim_data.t.size, bool)]
+        is_real = np.r_[is_real, np.zeros(sim_data.t.size, bool)]
+    rows = _rows(parts, mass=1.0)
+    recording_rows = np.zeros(train.size)
+    recording_rows[:real.t.size] = 1.0  # a step disturbance belongs to the run it happened in
+    _CUTOFF[id(rows)] = real.cutoff_hz
+    force_rms = _rms(rows.force[train & is_real])
+    threshold = MINIMUM_FORCE_SHARE * force_rms
+
+    # nominal model: known part (with --sim) and free base columns
+    if nominal_info is not None:
+        known = np.concatenate([_nominal_known(nominal_info, p, rows.velocity_floor) for p in parts])
+        base = rows.jerk[:, None]  # the sub-sample lag (zero-order hold, current loop) belongs to the nominal
+        base_names = ["lag"]
+    else:
+        known = np.zeros(rows.t.size)
+        base = np.column_stack([rows.a, rows.v, rows.jerk])
+        base_names = ["mass", "viscous", "lag"]
+    target = rows.force - known
+    base_fit, _ = _fit(base[train], target[train])
+    mass_estimate = nominal_info["mass"] if nominal_info is not None else float(base_fit[0])
+    rows = _Rows(rows.t, rows.x, rows.v, rows.a, rows.jerk, rows.force, rows.velocity_floor, mass_estimate)
+    _CUTOFF[id(rows)] = real.cutoff_hz
+    if nominal_info is not None:
+        object.__setattr__(rows, "force_nominal", known)
+
+    # with --sim: what the simulation itself shows against its model is shared, not a finding
+    shared = []
+    if sim is not None:
+        sim_only = ~is_real
+        shared = _select(rows, target, base, sim_only & train, np.zeros_like(train), np.ones_like(train), threshold,
+                         with_sim=True, only=("force_ripple", "mass_change", "force_gain", "coulomb_friction",
+                                              "stribeck_friction", "load_force", "position_spring"), use_test=False)
+        base = np.column_stack([base] + [t.columns for t in shared]) if shared else base
+        base_names += [f"shared_{t.id}" for t in shared]
+
+    nominal_train_fit, _ = _fit(base[train], target[train])
+    nominal_prediction = known + base @ nominal_train_fit
+    accepted = _select(rows, target, base, train & is_real if sim is None else train, test, is_real, threshold,
+                       with_sim=sim is not None, only=None, use_test=True, step_rows=recording_rows)
+    # ambiguity between accepted terms and the candidates they can be mistaken for
+    ambiguous = _ambiguities(rows, base, accepted, train & is_real, is_real, sim is not None)
+
+    # final fits: selection numbers on training rows; reported parameters from all rows of the recording
+    design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
+    train_coefficients, _ = _fit(design[train], target[train])
+    augmented_prediction = known + design @ train_coefficients
+    fit_rows = (is_real if held is None else train) if sim is None else (train | (is_real & ~test) if held is None else train)
+    all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
+    covariance = _hac_covariance(design[fit_rows], all_residual)
+    split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
+    blocks = np.split(all_coefficients, split_points[:-1])
+    context = {"coefficients": blocks[1:], "mass": mass_estimate}
+    nominal_coefficients = blocks[0]
+    base_cov = covariance[:base.shape[1], :base.shape[1]]
+    nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real)
+    if nominal_info is None:
+        context["mass"] = float(nominal_coefficients[0])
+    effects, model_effects = [], []
+    for index, term in enumerate(accepted):
+        start, stop = split_points[index], split_points[index + 1]
+        coefficients, cov = all_coefficients[start:stop], covariance[start:stop, start:stop]
+
+        def function(c, term=term, index=index):
+            local = dict(context)
+            return {k: float(v) for k, v in term.parameters(c, local).items()}
+        values, errors = _delta(function, coefficients, cov)
+        ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
+              if errors[k] > 0 and k not in term.shape}
+        contribution = term.columns[fit_rows] @ coefficients
+        entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
+                 "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
+                                f"({100 * _rms(contribution) / force_rms:.3g} % of the RMS force command)",
+                 "rms_N": _rms(contribution)}
+        names = {a for group in ambiguous for a in group["ids"]}
+        if term.id in names:
+            model_effects.append({"id": term.id, "parameters": _model_parameters(term.id, values),
+                                  "comment": "ambiguous on this data (see the report); chosen for the fit"})
+            continue
+        effects.append(entry)
+        model_effects.append({"id": term.id, "parameters": _model_parameters(term.id, values)})
+    # stribeck supersedes coulomb
+    if any(e["id"] == "stribeck_friction" for e in model_effects):
+        model_effects = [e for e in model_effects if e["id"] != "coulomb_friction"]
+        effects = [e for e in effects if e["id"] != "coulomb_friction"]
+    if nominal_info is not None:
+        model_effects = [{"id": n, "parameters": v, "comment": "from the simulation's model"}
+                         for n, v in nominal_info["effects"]] + model_effects
+
+    real_rows = is_real
+    final_residual = rows.force - augmented_prediction
+    reference_rms = _rms(final_residual[~is_real]) if sim is not None else None
+    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, reference_rms)
+    locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted)
+    fit = {}
+    for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
+        tr, te = train & real_rows, test & real_rows
+        fit[label] = {"train": _fit_percent(rows.force[tr], prediction[tr]),
+                      "test": _fit_percent(rows.force[te], prediction[te]),
+                      "rel_force_error_train": _relative_error(rows.force[tr], prediction[tr]),
+                      "rel_force_error_test": _relative_error(rows.force[te], prediction[te])}
+    report = {
+        "axis": axis,
+        "nominal": nominal_report,
+        "effects": [{k: v for k, v in e.items() if k != "rms_N"} | {"rms_N": e["rms_N"]} for e in effects],
+        "ambiguous": ambiguous,
+        "unexplained": unexplained,
+        "fit": fit,
+        "locate": locate,
+        "shared_with_sim": [{"id": t.id, **{k: v for k, v in t.shape.items()}} for t in shared],
+        "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
+                   "filter": "4th-order Butterworth, zero-phase; central differences; FIR decimation",
+                   "train_rows": int(np.count_nonzero(train & real_rows)),
+                   "test_rows": int(np.count_nonzero(test & real_rows)),
+                   "test": "--validate recording" if held is not None else f"last {1 - train_fraction:.0%} of the recording",
+                   "minimum_force_share": MINIMUM_FORCE_SHARE, "force_rms_N": force_rms,
+                   "hac_lags": _lags(int(np.count_nonzero(fit_rows)))},
+    }
+    if sim is not None:
+        report["comparison"] = _compare(recording, sim, axis)
+    residuals = {}
+    for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
+        residuals[label] = (rows.t[real_rows & ~test] if held is not None else rows.t[real_rows],
+                            (rows.force - prediction)[real_rows & ~test] if held is not None else (rows.force - prediction)[real_rows])
+        if held is not None:
+            residuals[f"{label}_validate"] = (rows.t[test], (rows.force - prediction)[test])
+    notes = ()
+    if nominal_info is None:
+        notes = ("mass and viscous friction refitted in the units of the force command (a command gain is folded in)",)
+    return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
+                     residuals=residuals, notes=notes)
+
+
+def _spread(term: Term, rows: _Rows, is_real: np.ndarray) -> np.ndarray:
+    """A shared term's shape on every row (it was built on the simulation's rows only)."""
+    period = term.shape["period_m"]
+    angle = 2 * np.pi * rows.x / period
+    return np.column_stack([-np.sin(angle), -np.cos(angle)])
+
+
+def _nominal_known(info: dict, data: KinematicData, floor: float) -> np.ndarray:
+    model = info["mass"] * data.a + info["viscous"] * data.v
+    for name, values in info["effects"]:
+        model = model + _known_effect_force(name, values, data, floor)
+    return model / info["gain"]
+
+
+def _nominal_lag(info, coefficients, names, data) -> float:
+    mass = info["mass"] if info is not None else float(coefficients[0])
+    return float(coefficients[names.index("lag")] / mass) if mass else 0.0
+
+
+def _nominal_report(info, coefficients, covariance, names, data) -> tuple:
+    errors = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    lag_index = names.index("lag")
+    if info is None:
+        mass, viscous = float(coefficients[0]), float(coefficients[1])
+        lag = float(coefficients[lag_index] / mass)
+        report = {"source": "refitted (mass and viscous friction in the units of the force command)",
+                  "moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous, "lag_s": lag,
+                  "ci95": {"moving_mass_kg": [mass - 1.96 * errors[0], mass + 1.96 * errors[0]],
+                           "viscous_friction_N_s_per_m": [viscous - 1.96 * errors[1], viscous + 1.96 * errors[1]]},
+                  "period_s": data.period_s}
+        return report, {"moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous}
+    lag = float(coefficients[lag_index] / info["mass"])
+    report = {"source": "simulation metadata", "moving_mass_kg": info["mass"],
+              "viscous_friction_N_s_per_m": info["viscous"], "force_gain": info["gain"], "lag_s": lag,
+              "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}
+    return report, {"moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"]}
+
+
+def _model_parameters(name: str, values: dict) -> dict:
+    """Parameters as the simulator accepts them (signs folded into the phase, bounds respected)."""
+    values = dict(values)
+    if name == "force_ripple" and values["amplitude_N"] < 0:
+        values["amplitude_N"] = -values["amplitude_N"]
+        values["phase_rad"] += math.pi
+    if name in ("coulomb_friction", "stribeck_friction"):
+        values["Fc_N"] = max(values["Fc_N"], 0.0)
+    if name == "stribeck_friction":
+        values["Fs_N"] = max(values["Fs_N"], values["Fc_N"])
+    if name == "position_spring":
+        values["k_N_per_m"] = max(values["k_N_per_m"], 0.0)
+    if name == "command_delay":
+        values["delay_s"] = max(values["delay_s"], 0.0)
+    if name == "step_disturbance":
+        values["t_s"] = max(values["t_s"], 0.0)
+    if name == "force_gain":
+        values["gain"] = max(values["gain"], 1e-6)
+    return values
+
+
+def _select(rows, target, base, train, test, real, threshold, *, with_sim, only, use_test, step_rows=None) -> list:
+    """Forward selection of catalogue terms (see the module docstring for the four tests)."""
+    accepted: list = []
+    design = base
+    coefficients, residual = _fit(design[train], target[train])
+    full_residual = target - design @ coefficients
+    while len(accepted) < MAX_TERMS:
+        n_eff = _effective_samples(residual)
+        bic_now = _bic(residual, design.shape[1], n_eff)
+        test_ssr_now = float(full_residual[test] @ full_residual[test]) if use_test else 0.0
+        candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real,
+                                 lag_in_nominal=True, step_rows=step_rows)
+        if only is not None:
+            candidates = [c for c in candidates if c.id in only]
+        best = None
+        for term in candidates:
+            trial = np.column_stack([design, term.columns])
+            c, r = _fit(trial[train], target[train])
+            if not np.all(np.isfinite(c)):
+                continue
+            k = term.columns.shape[1]
+            own = c[-k:]
+            contribution = term.columns[train] @ own
+            if _rms(contribution) < threshold:
+                continue
+            if _bic(r, trial.shape[1], n_eff) >= bic_now:
+                continue
+            cov = _hac_covariance(trial[train], r)[-k:, -k:]
+            try:
+                wald = float(own @ np.linalg.solve(cov, own))
+            except np.linalg.LinAlgError:
+                continue
+            if not wald > stats.chi2.ppf(0.95, k):
+                continue
+            if not _physical(term, own):
+                continue
+            predicted = target - trial @ c
+            score = float(predicted[test] @ predicted[test]) if use_test else float(r @ r)
+            if use_test and not score < test_ssr_now * (1 - 1e-3):
+                continue
+            if best is None or score < best[0]:
+                best = (score, term, trial, c, r, predicted)
+        if best is None:
+            break
+        _, term, design, coefficients, residual, full_residual = best
+        accepted.append(term)
+    return accepted
+
+
+def _physical(term: Term, coefficients: np.ndarray) -> bool:
+    """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, delay ≥ 0)."""
+    if term.id == "coulomb_friction":
+        return coefficients[0] > 0
+    if term.id == "stribeck_friction":
+        return coefficients[-1] > 0
+    if term.id == "position_spring":
+        return coefficients[0] > 0
+    if term.id == "command_delay":
+        return coefficients[0] > 0
+    return True
+
+
+def _ambiguities(rows, base, accepted, train, real, with_sim) -> list:
+    """Pairs (accepted term, other candidate) whose regressors, with the nominal columns projected out,
+    are nearly parallel on this data (|cosine| > AMBIGUITY_COSINE)."""
+    if not accepted:
+        return []
+    B = base[train]
+    projector_q, _ = np.linalg.qr(B) if B.shape[1] else (np.zeros((B.shape[0], 0)), None)
+
+    def residualize(column):
+        c = column[train]
+        return c - projector_q @ (projector_q.T @ c)
+    on = real.astype(float)
+    simple = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
+              "position_spring": rows.x * on, "mass_change": rows.a * on}
+    if with_sim and hasattr(rows, "force_nominal"):
+        simple["force_gain"] = rows.force_nominal * on
+    elif not with_sim:
+        simple.pop("mass_change")
+    out = []
+    seen = set()
+    for term in accepted:
+        if term.columns.shape[1] != 1 or term.id not in simple:
+            continue
+        a = residualize(term.columns[:, 0])
+        for other, column in simple.items():
+            if other == term.id or (term.id, other) in seen:
+                continue
+            b = residualize(column)
+            norm = np.linalg.norm(a) * np.linalg.norm(b)
+            if norm <= 0:
+                continue
+            cosine = abs(float(a @ b) / norm)
+            if cosine > AMBIGUITY_COSINE:
+                seen.add((other, term.id))
+                seen.add((term.id, other))
+                out.append({"ids": [term.id, other], "chosen_for_fit": term.id, "cosine": cosine,
+                            "explanation": f"{term.id} and {other} have nearly the same regressor on this data "
+                                           f"(|cos| = {cosine:.3f}, e.g. friction against a constant force in "
+                                           "one-direction motion); a recording that exercises both is needed"})
+    return out
+
+
+def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
+    edges = np.quantile(values, np.linspace(0, 1, bins + 1))
+    edges = np.unique(edges)
+    index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, edges.size - 2)
+    counts = np.bincount(index, minlength=edges.size - 1)
+    sums = np.bincount(index, weights=residual, minlength=edges.size - 1)
+    means = np.where(counts > 0, sums / np.maximum(counts, 1), 0.0)
+    return edges, means, counts, index
+
+
+def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms=None) -> list:
+    """What the final residual still holds, by frequency, position, velocity and time, in N."""
+    r = residual[mask]
+    t, x, v = rows.t[mask], rows.x[mask], rows.v[mask]
+    out = []
+    n_eff = _effective_samples(r)
+    # frequency: the strongest narrow peak of the residual spectrum
+    if r.size > 64:
+        f, pxx = sp_signal.welch(r - r.mean(), fs=rate, nperseg=min(512, r.size // 4))
+        df = f[1] - f[0]
+        low = max(1, int(np.searchsorted(f, MINIMUM_PEAK_HZ)))
+        peak = int(np.argmax(pxx[low:])) + low
+        band = (f > 0.8 * f[peak] - df) & (f < 1.2 * f[peak] + df)
+        band_rms = math.sqrt(float(np.sum(pxx[band]) * df))
+        if band_rms >= threshold and pxx[peak] > 10 * np.median(pxx[1:]):
+            out.append({"where": f"frequency: {f[peak]:.3g} Hz", "frequency_hz": float(f[peak]), "rms_N": band_rms,
+                        "explanation": "a narrow peak of the residual spectrum: a resonance (flexible load, lightly "
+                                       "damped mode) or an oscillation no catalogue term explains"})
+    # time: drift of an offset, of the friction level or of the viscous friction
+    centred = t - t.mean()
+    drift = np.column_stack([centred, centred * _sign(v, rows.velocity_floor), centred * v])
+    c, rr = _fit(np.column_stack([np.ones_like(t), drift]), r)
+    contribution = drift @ c[1:]
+    cov = _hac_covariance(np.column_stack([np.ones_like(t), drift]), rr)[1:, 1:]
+    try:
+        wald = float(c[1:] @ np.linalg.solve(cov, c[1:]))
+    except np.linalg.LinAlgError:
+        wald = 0.0
+    if _rms(contribution) >= threshold and wald > stats.chi2.ppf(0.99, 3):
+        kind = ["an offset", "the friction level", "the viscous friction"][int(np.argmax(np.abs(c[1:]) * drift.std(axis=0)))]
+        out.append({"where": f"time: {t[0]:.3g}–{t[-1]:.3g} s, slow drift", "rms_N": _rms(contribution),
+                    "explanation": f"the residual changes steadily over the run, mostly with {kind}: "
+                                   "friction or a load that drifts (not a catalogue effect)"})
+        r = rr + c[0]
+    # position and velocity: binned means that stand out of their noise
+    for name, values, unit, scale in (("position", x, "mm", 1e3), ("velocity", v, "m/s", 1.0)):
+        edges, means, counts, index = _binned(values, r - r.mean(), 30)
+        if edges.size < 3:
+            continue
+        weights = counts / counts.sum()
+        structure = math.sqrt(float(np.sum(weights * means**2)))
+        noise = _rms(r) / math.sqrt(max(n_eff / (edges.size - 1), 1.0))
+        if structure >= max(threshold, 3 * noise):
+            worst = int(np.argmax(np.abs(means)))
+            out.append({"where": f"{name}: {edges[worst] * scale:.4g}–{edges[worst + 1] * scale:.4g} {unit} "
+                                 f"(largest of {edges.size - 1} bins, {means[worst]:+.3g} N)",
+                        "rms_N": structure,
+                        "explanation": f"the residual depends on {name} in a way no catalogue term fits"})
+    remaining = _rms(r)
+    # broadband: large against the force and, with --sim, clearly larger than the simulation's own residual
+    if not out and remaining >= 0.1 * force_rms and (reference_rms is None or remaining > 1.25 * reference_rms):
+        out.append({"where": "broadband: not localised in frequency, position, velocity or time", "rms_N": remaining,
+                    "explanation": "residual force the model does not explain (noise, unmodelled dynamics)"})
+    return out
+
+
+def _locate(rows, residual, mask, info, force_rms, data, accepted) -> dict:
+    """Where the nominal model's residual lives: the strongest signatures, with numbers."""
+    r, t, x, v, F = residual[mask], rows.t[mask], rows.x[mask], rows.v[mask], rows.force[mask]
+    out = {"residual_rms_N": _rms(r), "force_rms_N": force_rms}
+    window = max(1.0, (t[-1] - t[0]) / 20)
+    starts = np.arange(t[0], t[-1], window)
+    rms = [(_rms(r[(t >= s) & (t < s + window)]), s) for s in starts]
+    rms.sort(reverse=True)
+    out["time"] = [{"from_s": float(s), "to_s": float(s + window), "rms_N": float(value)} for value, s in rms[:3]]
+    reversal = np.abs(v) < 0.05 * np.percentile(np.abs(v), 95)
+    fast = np.abs(v) > 0.5 * np.percentile(np.abs(v), 95)
+    out["velocity"] = {"near_reversal_mean_abs_N": float(np.mean(np.abs(r[reversal]))) if reversal.any() else None,
+                       "moving_positive_mean_N": float(np.mean(r[v > 0])) if np.any(v > 0) else None,
+                       "moving_negative_mean_N": float(np.mean(r[v < 0])) if np.any(v < 0) else None,
+                       "fast_rms_N": _rms(r[fast]),
+                       "correlation_with_sign_v": float(np.corrcoef(r, np.sign(v))[0, 1]) if np.std(np.sign(v)) > 0 else 0.0}
+    out["force"] = {"correlation_with_F": float(np.corrcoef(r, F)[0, 1]),
+                    "correlation_with_abs_F": float(np.corrcoef(r, np.abs(F))[0, 1])}
+    periods = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
+    pitch = info.get("pole_pitch_m") if info else None
+    folds = []
+    for period in ([pitch] if pitch else []) + periods:
+        phase = np.mod(x, period) / period
+        edges, means, counts, _ = _binned(phase, r - r.mean(), 24)
+        folds.append({"period_m": float(period), "peak_to_peak_N": float(np.ptp(means))})
+    found = _spatial_period(rows, residual, mask, [])
+    out["position"] = {"folded": folds, "spectrum_peak_period_m": found[0] if found else None}
+    if data.other is not None and rows.t.size == mask.size:
+        other = data.other
+        if other.shape[0] == np.count_nonzero(mask[:data.t.size]):
+            pass
+        m = min(other.shape[0], r.size)
+        out["other_axis"] = {"correlation_with_velocity": float(np.corrcoef(r[:m], other[:m, 0])[0, 1])
+                             if np.std(other[:m, 0]) > 0 else 0.0,
+                             "correlation_with_acceleration": float(np.corrcoef(r[:m], other[:m, 1])[0, 1])
+                             if np.std(other[:m, 1]) > 0 else 0.0}
+    return out
+
+
+def _compare(recording, sim, axis) -> dict:
+    """The two recordings of the same experiment side by side: force command and position differences."""
+    a, b = _find_channel(recording, axis, "recording"), _find_channel(sim, axis, "--sim")
+    t = a.t_ns / 1e9
+    tb = b.t_ns / 1e9
+    inside = (t >= tb[0]) & (t <= tb[-1])
+    if np.count_nonzero(inside) < 10:
+        return {"overlap_s": 0.0}
+    fa, xa = np.asarray(a[f"{axis}/force_cmd"], float)[inside], np.asarray(a[f"{axis}/pos"], float)[inside]
+    fb = np.interp(t[inside], tb, np.asarray(b[f"{axis}/force_cmd"], float))
+    xb = np.interp(t[inside], tb, np.asarray(b[f"{axis}/pos"], float))
+    return {"overlap_s": float(t[inside][-1] - t[inside][0]), "force_difference_rms_N": _rms(fa - fb),
+            "force_difference_mean_N": float(np.mean(fa - fb)), "position_difference_rms_m": _rms(xa - xb),
+            "position_difference_max_m": float(np.max(np.abs(xa - xb)))}
+
+
+def _clean(value):
+    """JSON-compatible: numpy scalars to floats, NaN to None."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
