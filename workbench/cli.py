@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import sys
 from pathlib import Path
 
+from workbench.arguments import number
 from workbench.errors import InputError
 from workbench.files import replace_atomically
 
@@ -43,30 +43,6 @@ COMMAND_MODULES = (
 )
 
 
-def _positive_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{name} must be a finite number > 0, got {text!r}")
-        return value
-    return parse
-
-
-def _finite_float(name: str):
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
-        return value
-    return parse
-
-
 def _build_parser() -> argparse.ArgumentParser:
     from workbench.experiments import EXPERIMENTS
 
@@ -78,19 +54,19 @@ def _build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--experiment", choices=EXPERIMENTS, default="square", help="reference (default: square)")
     simulate.add_argument("--controller", choices=("pid", "adaptive"), default="adaptive",
                           help="position controller; adaptive starts under PID and switches after identification (default)")
-    simulate.add_argument("--duration", type=_positive_float("--duration"), metavar="S",
+    simulate.add_argument("--duration", type=number("--duration", above=0), metavar="S",
                           help="simulated seconds (default: per experiment)")
-    simulate.add_argument("--disturbance-force", type=_finite_float("--disturbance-force"), metavar="N",
+    simulate.add_argument("--disturbance-force", type=number("--disturbance-force"), metavar="N",
                           help="step load force on X, in N (shorthand for --effect step_disturbance)")
-    simulate.add_argument("--disturbance-at", type=_finite_float("--disturbance-at"), metavar="S",
+    simulate.add_argument("--disturbance-at", type=number("--disturbance-at"), metavar="S",
                           help="time the disturbance force switches on, in s (default 4.4)")
     simulate.add_argument("--effect", action="append", default=[], metavar="NAME:param=value,...",
                           help="switch on a physics effect (repeatable, one effect each)")
     simulate.add_argument("--axis", choices=("x", "y"), default="x", help="axis the --effect options act on (default x)")
     simulate.add_argument("--model", type=Path, metavar="MODEL.toml", help="plant-and-effects file (docs/model-file.md)")
-    simulate.add_argument("--noise", type=_finite_float("--noise"), default=0.0, metavar="M",
+    simulate.add_argument("--noise", type=number("--noise"), default=0.0, metavar="M",
                           help="white position measurement noise, standard deviation in m (default 0)")
-    simulate.add_argument("--rho", type=_finite_float("--rho"), metavar="RHO",
+    simulate.add_argument("--rho", type=number("--rho"), metavar="RHO",
                           help="RLS forgetting factor of both axes, in (0, 1] (default 0.99)")
     simulate.add_argument("--seed", type=int, default=0, help="random seed (noise, PRBS); same seed, same result")
     simulate.add_argument("--summary-json", type=Path, metavar="FILE", help="write the summary numbers as JSON")
@@ -120,14 +96,17 @@ def _write_atomically(path: Path, text: str) -> None:
 
 def _simulation_settings(arguments):
     from workbench.effects import Effect, parse_effect
-    from workbench.model_file import read_model
+    from workbench.model_file import read_model_file
     from workbench.simulation import SimulationSettings
 
     effects = []
     table = None
     if arguments.model is not None:
-        table, model_effects = read_model(arguments.model)
-        effects.extend(model_effects)
+        model = read_model_file(arguments.model)
+        if model.generic is not None:
+            return _generic_settings(arguments, model)
+        table = model.table
+        effects.extend(model.effects)
     effects.extend(parse_effect(text, axis=arguments.axis) for text in arguments.effect)
     if arguments.disturbance_force is not None:
         at = 4.4 if arguments.disturbance_at is None else arguments.disturbance_at
@@ -151,15 +130,77 @@ def _simulation_settings(arguments):
     return settings, table, controllers
 
 
+#: The table's experiments as the generic axis runs them (a generic model's [experiment] name wins).
+_GENERIC_EXPERIMENT_OF = {"square": "moves", "line-square": "moves", "s-curve": "moves", "circle": "sine",
+                          "line-sine": "sine", "prbs": "prbs"}
+
+
+def _generic_settings(arguments, model):
+    """``(GenericSettings, GenericAxis, None)`` of a generic model file and the command line."""
+    import dataclasses
+
+    from workbench.effects import parse_effect
+    from workbench.generic_axis import GenericSettings
+
+    name = model.generic_axis
+    if arguments.disturbance_force is not None or arguments.disturbance_at is not None:
+        raise InputError("--disturbance-force acts on the table's X axis; for a generic model use "
+                         "--effect step_disturbance:F_N=...,t_s=...")
+    if arguments.rho is not None:
+        raise InputError("--rho sets the table's identifier; a generic model runs a PID without one")
+    if arguments.controller != "adaptive":  # adaptive is the default, so only an explicit pid is seen here
+        raise InputError("--controller: a generic model's controller is its axis field controller (pid or pid+ff)")
+    if arguments.axis != name and arguments.effect:
+        raise InputError(f"--axis {arguments.axis}: the generic model's axis is {name}")
+    experiment = model.experiment
+    if experiment is None:
+        if arguments.experiment not in _GENERIC_EXPERIMENT_OF:
+            raise InputError(f"--experiment {arguments.experiment} has no generic-axis form; generic experiments: "
+                             "moves, moves-one-way, prbs, sine (set [experiment] name in the model file)")
+        experiment = _GENERIC_EXPERIMENT_OF[arguments.experiment]
+    effects = list(model.effects) + [parse_effect(text, axis=name) for text in arguments.effect]
+    duration = arguments.duration if arguments.duration is not None else (model.duration_s or 12.0)
+    axis = model.generic
+    if arguments.noise:
+        if arguments.noise < 0:
+            raise InputError(f"--noise must be >= 0 m, got {arguments.noise!r}")
+        axis = dataclasses.replace(axis, position_noise_m=arguments.noise)
+    settings = GenericSettings(experiment=experiment, duration_s=duration, axis=name, effects=tuple(effects),
+                               seed=arguments.seed, experiment_settings=model.experiment_settings)
+    return settings, axis, None
+
+
+def _generic_summary(recording, axis: str) -> dict:
+    """The summary of a generic-axis run: tracking error from the encoder position, force command RMS."""
+    import numpy as np
+
+    channel = recording.channel(f"{axis}/position_loop")
+    error = channel[f"{axis}/ref"] - channel[f"{axis}/pos"]
+    command = channel[f"{axis}/force_cmd"]
+    return {"experiment": recording.metadata["experiment"], "controller": recording.metadata["controller"],
+            "plant": "generic_axis", "rate_hz": recording.metadata["rate_hz"],
+            "axes": {axis: {"rms_error_um": float(np.sqrt(np.mean(error**2)) * 1e6),
+                            "max_error_um": float(np.max(np.abs(error)) * 1e6),
+                            "force_cmd_rms": float(np.sqrt(np.mean(command**2))),
+                            "saturated_fraction": float(np.mean(channel[f"{axis}/saturated"]))}}}
+
+
 def _run_simulate(arguments) -> int:
+    from workbench.generic_axis import GenericSettings, simulate_generic
     from workbench.metrics import summarize
     from workbench.simulation import simulate
 
     settings, table, controllers = _simulation_settings(arguments)
     if arguments.output is not None and not arguments.output.resolve().parent.is_dir():
         raise InputError(f"--output: folder {str(arguments.output.resolve().parent)!r} does not exist")
-    recording = simulate(settings, table=table, controllers=controllers)
-    summary = summarize(recording)
+    if isinstance(settings, GenericSettings):
+        if arguments.view:
+            raise InputError("--view shows the table's two axes; a generic model's run can be viewed from its -o file")
+        recording = simulate_generic(table, settings)
+        summary = _generic_summary(recording, settings.axis)
+    else:
+        recording = simulate(settings, table=table, controllers=controllers)
+        summary = summarize(recording)
     text = json.dumps(summary, indent=2)
     if arguments.output is not None:
         from loggers.run_files import write_run
@@ -181,25 +222,19 @@ def _run_simulate(arguments) -> int:
 def _run_demo(arguments) -> int:
     from workbench.demo import run_demo
 
-    write = None
-    if not arguments.no_files:
+    folder = arguments.output
+    kept = []
+
+    def write(name, recording, summary):
         from loggers.run_files import write_run
 
-        folder = arguments.output
+        write_run(recording, summary, folder / f"{name}.mcap", command=["workbench", *arguments.argv])
+        kept.append((name, recording, summary))
+    if not arguments.no_files:
         if not folder.resolve().parent.is_dir():
             raise InputError(f"--output: folder {str(folder.resolve().parent)!r} does not exist")
         folder.mkdir(exist_ok=True)
-
-        def write(name, recording, summary):
-            write_run(recording, summary, folder / f"{name}.mcap", command=["workbench", *arguments.argv])
-    kept = []
-    if write is not None:
-        write_file = write
-
-        def write(name, recording, summary):
-            write_file(name, recording, summary)
-            kept.append((name, recording, summary))
-    results = run_demo(write=write)
+    results = run_demo(write=None if arguments.no_files else write)
     if kept:
         _demo_views(folder, kept)
     if arguments.summary_json is not None:

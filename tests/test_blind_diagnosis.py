@@ -1,0 +1,112 @@
+"""The diagnosis run blind on the concealed cases (workbench.concealed): recall, false discoveries and
+parameter errors against the issue's targets.
+
+Runs only with ``WORKBENCH_BLIND=1`` (generation about 45 s, then one diagnosis per case), e.g.
+``WORKBENCH_BLIND=1 python -m pytest tests/test_blind_diagnosis.py -s``; ``.ci/run`` can run it as its
+own step after the tests. Targets: of the effects whose share of the RMS force command is at least
+5 %, at least 95 % found and named; no catalogue effect on any null case; magnitudes (Fc, Fs,
+amplitude, F, k; dM and gain − 1 against --sim) within 10 %, periods within 3 %, delays within half a
+sample, x0 within 10 % of the travel. On a generic (foreign) axis without --sim the force-like
+parameters are compared in the units of the force command (the truth divided by the command gain),
+since nothing in such a recording fixes the gain.
+"""
+import os
+
+import pytest
+
+pytestmark = pytest.mark.skipif(os.environ.get("WORKBENCH_BLIND") != "1",
+                                reason="the blind diagnosis suite runs with WORKBENCH_BLIND=1")
+
+COUNTED_SHARE = 0.05
+MAGNITUDES = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg")
+
+
+def _parameter_errors(truth, reported, case):
+    """[(parameter, error in units of its tolerance)]: ≤ 1 is within tolerance; missing counts as inf."""
+    rows = []
+    # on a foreign axis the force-like parameters are known only in the units of the force command
+    for key, true in truth.command_units.items():
+        if key in MAGNITUDES:
+            tolerance, error_of = 0.1 * abs(true), lambda v, t=true: v - t
+        elif key == "gain":
+            tolerance, error_of = 0.1 * abs(true - 1.0), lambda v, t=true: (v - 1.0) - (t - 1.0)
+        elif key == "period_m":
+            tolerance, error_of = 0.03 * true, lambda v, t=true: v - t
+        elif key == "delay_s":
+            tolerance, error_of = 0.5 * case.period_s, lambda v, t=true: v - t
+        elif key == "x0_m":
+            tolerance, error_of = 0.1 * case.travel_m, lambda v, t=true: v - t
+        else:  # vs_m_s, phase_rad, t_s, saturation_N: not among the targets
+            continue
+        value = reported.get(key)
+        rows.append((key, abs(error_of(float(value))) / tolerance if value is not None else float("inf")))
+    return rows
+
+
+@pytest.fixture(scope="module")
+def results():
+    diagnosis = pytest.importorskip("workbench.diagnosis")
+    from workbench.concealed import blind, generate_cases
+
+    rows = []
+    for case in generate_cases(0):
+        # the --sim is the user's own simulation of the nominal model: its metadata (the model) stays
+        report = diagnosis.diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording,
+                                    train_fraction=0.6).report
+        rows.append((case, report))
+    return rows
+
+
+def _summary(results):
+    counted = found = 0
+    null_cases = null_false = other_false = 0
+    parameter_checks = parameter_failures = 0
+    lines = [f"{'case':58s} {'truth (share %)':44s} reported / parameter errors (× tolerance)"]
+    per_effect = {}
+    for case, report in results:
+        reported = {entry["id"]: entry.get("parameters", {}) for entry in report.get("effects", [])}
+        true_names = {effect.name for effect in case.truth}
+        if case.null:
+            null_cases += 1
+            null_false += bool(reported)
+        else:
+            other_false += len(set(reported) - true_names)
+        notes = []
+        for effect in case.truth:
+            if effect.share < COUNTED_SHARE:
+                continue
+            counted += 1
+            stats = per_effect.setdefault(effect.name, [0, 0, 0, 0])
+            stats[0] += 1
+            if effect.name in reported:
+                found += 1
+                stats[1] += 1
+                for key, error in _parameter_errors(effect, reported[effect.name], case):
+                    parameter_checks += 1
+                    stats[2] += 1
+                    failed = not error <= 1.0
+                    parameter_failures += failed
+                    stats[3] += failed
+                    notes.append(f"{key} {error:.2f}")
+        truth_text = ", ".join(f"{e.name} {100 * e.share:.1f}" for e in case.truth) or "null"
+        lines.append(f"{case.name:58s} {truth_text:44s} {','.join(reported) or '-'} {' '.join(notes)}")
+    lines.append("")
+    lines.append(f"{'effect':20s} {'counted':>8s} {'found':>6s} {'recall':>7s} {'params':>7s} {'in tol':>7s}")
+    for name, (n, hit, checks, failures) in sorted(per_effect.items()):
+        lines.append(f"{name:20s} {n:8d} {hit:6d} {hit / n:7.2f} {checks:7d} {checks - failures:7d}")
+    recall = found / counted if counted else float("nan")
+    lines.append(f"recall {found}/{counted} = {recall:.3f} (effects with share >= {COUNTED_SHARE:.0%}); "
+                 f"null cases with a catalogue effect reported: {null_false}/{null_cases}; "
+                 f"effects reported beside the truth in effect cases: {other_false}; "
+                 f"parameters within tolerance: {parameter_checks - parameter_failures}/{parameter_checks}")
+    return "\n".join(lines), recall, null_false, null_cases, parameter_failures, counted
+
+
+def test_blind_diagnosis_meets_the_targets(results):
+    text, recall, null_false, null_cases, parameter_failures, counted = _summary(results)
+    print("\n" + text)
+    assert len(results) - null_cases >= 50 and null_cases >= 20
+    assert counted >= 40
+    assert recall >= 0.95, text
+    assert null_false == 0, text
+    assert parameter_failures == 0, text

@@ -1,0 +1,143 @@
+"""The concealed-effect generator: deterministic, the effect hidden in the position but seen in the force
+command, the generic axis as a model file that ``workbench simulate --model`` runs."""
+import dataclasses
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from workbench.concealed import GENERIC_EFFECTS, TRUTH_SIGNALS, blind, build_case, case_specs
+from workbench.effects import EFFECT_PARAMETERS
+from workbench.generic_axis import GenericAxis, GenericSettings, simulate_generic
+from workbench.model_file import generic_model_toml, read_model_file
+
+
+def _rms(values):
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def _spec(effect, level=2):
+    """The single-effect case of ``effect`` at target-share level ``level`` (0.04, 0.08, 0.15, 0.3)."""
+    return [s for s in case_specs(0) if s.effects == (effect,)][level]
+
+
+def test_case_list_covers_every_effect_and_has_enough_nulls():
+    specs = case_specs(0)
+    effect_cases = [s for s in specs if s.effects]
+    assert len(effect_cases) >= 50
+    assert sum(1 for s in specs if not s.effects) >= 20
+    assert {name for s in effect_cases for name in s.effects} == set(EFFECT_PARAMETERS)
+    assert {s.axis for s in effect_cases} == {"x", "y"}
+    assert any(len(s.effects) == 3 for s in specs) and any(s.outside and not s.effects for s in specs)
+    assert all(s.kind == "table" for s in specs if {"mass_change", "force_gain"} & set(s.effects))
+
+
+def test_a_case_is_the_same_for_the_same_seed():
+    spec = _spec("force_ripple")
+    first, second = build_case(spec), build_case(spec)
+    assert first.truth == second.truth
+    for key, values in first.recording.channel(f"{first.axis}/position_loop").signals.items():
+        np.testing.assert_array_equal(values, second.recording.signal(key))
+    other = build_case(dataclasses.replace(spec, seed=spec.seed + 1))
+    assert other.truth != first.truth
+
+
+@pytest.mark.parametrize("effect", GENERIC_EFFECTS)
+def test_the_effect_is_hidden_in_position_but_seen_in_the_force_command(effect):
+    """Re-simulated independently from the case's model file: with and without the effect, same seed."""
+    spec = _spec(effect)
+    case = build_case(spec)
+    model = read_model_file_text(case.model_toml)
+    settings = GenericSettings(experiment=model.experiment, duration_s=model.duration_s, axis=model.generic_axis,
+                               effects=model.effects, seed=spec.seed, experiment_settings=model.experiment_settings)
+    with_effect = simulate_generic(model.generic, settings)
+    without = simulate_generic(model.generic, dataclasses.replace(settings, effects=()))
+    a = case.axis
+    np.testing.assert_array_equal(with_effect.signal(f"{a}/force_cmd"), case.recording.signal(f"{a}/force_cmd"))
+    position = _rms(with_effect.signal(f"{a}/pos_true") - without.signal(f"{a}/pos_true"))
+    command = with_effect.signal(f"{a}/force_cmd")
+    share = _rms(command - without.signal(f"{a}/force_cmd")) / _rms(command)
+    assert position < case.position_noise_m, (effect, position, case.position_noise_m)
+    assert share == pytest.approx(case.truth[0].share, rel=1e-9)
+    assert share > 0.01  # seen in the force command (most cases of this level are above 5 %)
+
+
+def test_table_cases_come_with_their_sim_and_hide_the_effect():
+    case = build_case(_spec("mass_change", 3))
+    a = case.axis
+    assert case.sim_recording is not None and case.sim_recording.metadata["effects"] == []
+    assert case.recording.metadata["effects"][0]["name"] == "mass_change"
+    difference = case.recording.signal(f"{a}/pos_true") - case.sim_recording.signal(f"{a}/pos_true")
+    assert _rms(difference) < case.position_noise_m
+    assert case.truth[0].share > 0.05
+
+
+def test_blind_strips_the_truth():
+    case = build_case(_spec("load_force"))
+    stripped = blind(case.recording)
+    names = {key.split("/", 1)[1] for key in stripped.channel(f"{case.axis}/position_loop").signals}
+    assert not names & set(TRUTH_SIGNALS) and {"pos", "force_cmd", "ref"} <= names
+    assert "effects" not in stripped.metadata and "true_values" not in stripped.metadata
+    assert "generic_axis" not in stripped.metadata
+
+
+def read_model_file_text(text, tmp_path=None):
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "model.toml"
+        path.write_text(text)
+        return read_model_file(path)
+
+
+def test_generic_model_file_round_trip(tmp_path):
+    axis = GenericAxis(mass_kg=3.5, viscous_N_s_per_m=12.0, command_gain=0.4, force_lag_s=0.5e-3, rate_hz=2000.0,
+                       controller="pid+ff", kp=1e5, flex_mass_kg=0.2, friction_drift=-0.3)
+    from workbench.effects import Effect
+    effects = (Effect("coulomb_friction", {"Fc_N": 0.7}, "y"), Effect("command_delay", {"delay_s": 1e-3}, "y"))
+    path = tmp_path / "generic.toml"
+    path.write_text(generic_model_toml(axis, axis_name="y", effects=effects, experiment="sine", duration_s=3.0))
+    model = read_model_file(path)
+    assert model.generic == axis and model.effects == effects and model.generic_axis == "y"
+    assert model.experiment == "sine" and model.duration_s == 3.0 and model.table is None
+
+
+def _run(*arguments):
+    return subprocess.run([sys.executable, "-m", "workbench.cli", *arguments], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_simulate_runs_a_generic_model(tmp_path):
+    from loggers.mcap_reader import read_recording
+
+    case = build_case(_spec("step_disturbance"))
+    model = tmp_path / "generic.toml"
+    model.write_text(case.model_toml)
+    output = tmp_path / "run.mcap"
+    result = _run("simulate", "--model", str(model), "--duration", "2", "-o", str(output))
+    assert result.returncode == 0, result.stderr
+    recording = read_recording(output)
+    channel = recording.channel(f"{case.axis}/position_loop")
+    assert recording.metadata["plant"] == "generic_axis"
+    assert channel.t_ns.size == round(2.0 / case.period_s)
+    assert recording.metadata["effects"] == [{"name": e.name, "axis": e.axis, "parameters": e.parameters}
+                                             for e in case.truth]
+
+
+def test_a_bad_generic_model_is_one_line_and_exit_2(tmp_path):
+    model = tmp_path / "generic.toml"
+    model.write_text('[axes.x]\nkind = "generic"\nmass = 2.0\n')
+    result = _run("simulate", "--model", str(model))
+    assert result.returncode == 2 and "mass" in result.stderr and len(result.stderr.strip().splitlines()) == 1
+    model.write_text('[axes.x]\nkind = "generic"\nrate_hz = 100.0\n')
+    result = _run("simulate", "--model", str(model))
+    assert result.returncode == 2 and "rate_hz" in result.stderr
+
+
+def test_table_model_files_still_read_as_before(tmp_path):
+    model = tmp_path / "table.toml"
+    model.write_text('[axes.x]\nmoving_mass_kg = 1.6\n\n[[effects]]\nname = "load_force"\nF_N = 1.0\n')
+    parsed = read_model_file(model)
+    assert parsed.generic is None and parsed.table.x.moving_mass_kg == 1.6 and parsed.effects[0].name == "load_force"

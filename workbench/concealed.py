@@ -1,0 +1,393 @@
+"""Recordings in which a catalogue effect is present but concealed, for blind tests of the diagnosis.
+
+Each case is a short run (10–15 s) in which the closed loop absorbs the effect: its size is chosen from
+the nominal run's force command (a target share of the RMS force command), and halved (up to six
+times) until the RMS difference it makes in the true position is below the position noise; the truth
+says whether that was reached (``hidden``). It then shows in the force
+command only. Cases vary the plant (mass, viscous friction, command gain, force lag), the controller
+(PID, PID + feed-forward), the rate (500 Hz … 10 kHz), the axis (x, y) and the experiment, mix one to
+three effects, and add physics outside the catalogue (a flexible mode, drifting friction); null cases
+have no catalogue effect (some with the outside physics).
+
+``mass_change`` and ``force_gain`` cannot be told from the nominal plant of a foreign axis, so they are
+run on this table (:func:`workbench.simulation.simulate`) and come with ``sim_recording``, the same run
+(same seed and experiment) without the effect, the ``--sim`` of the diagnosis. Every effect's share is
+measured, not assumed: the RMS difference of the force command between the case and the same run
+without that one effect, over the RMS force command.
+
+:func:`generate_cases` returns :class:`ConcealedCase` values; :func:`blind` strips a recording of its
+truth (true signals, effects, true values) before it is handed to a diagnosis.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.effects import Effect
+from workbench.generic_axis import GenericAxis, GenericExperiment, GenericSettings, simulate_generic
+from workbench.recording import Channel, Recording
+
+__all__ = ["TruthEffect", "ConcealedCase", "CaseSpec", "case_specs", "build_case", "generate_cases", "blind",
+           "TRUTH_SIGNALS", "GENERIC_EFFECTS", "TABLE_EFFECTS"]
+
+#: Effects a foreign axis can show without a reference simulation; the table's runs add the other two.
+GENERIC_EFFECTS = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
+                   "step_disturbance", "command_delay")
+TABLE_EFFECTS = ("mass_change", "force_gain")
+#: Signals a real recording does not have; :func:`blind` removes them.
+TRUTH_SIGNALS = ("pos_true", "vel_true", "force_true", "disturbance")
+_BLIND_METADATA_DROPPED = ("effects", "true_values", "true_theta", "generic_axis", "position_noise_m", "table",
+                           "controllers", "force_limit_N")
+_TARGET_SHARES = (0.04, 0.08, 0.15, 0.3)
+_HIDE_ATTEMPTS = 6
+
+
+@dataclass(frozen=True)
+class TruthEffect:
+    """One effect of a case: its parameters, its measured share of the RMS force command and the RMS
+    difference it makes in the true position (m)."""
+
+    name: str
+    axis: str
+    parameters: dict
+    share: float
+    position_rms_m: float
+    hidden: bool
+    #: the force-like parameters (Fc_N, Fs_N, amplitude_N, F_N, k_N_per_m) divided by the axis's command
+    #: gain: what a diagnosis in the units of the force command can recover on a foreign axis
+    command_units: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ConcealedCase:
+    """A recording, its ``--sim`` reference (or None) and the truth."""
+
+    name: str
+    kind: str                 # "generic" or "table"
+    axis: str
+    recording: Recording
+    sim_recording: Recording | None
+    truth: tuple
+    outside_physics: tuple    # names of the physics outside the catalogue in the recording
+    position_noise_m: float
+    travel_m: float
+    period_s: float
+    force_cmd_rms: float
+    model_toml: str | None    # the generic axis as a model file (docs/model-file.md), None for the table
+    description: dict
+
+    @property
+    def null(self) -> bool:
+        return not self.truth
+
+    def truth_json(self) -> dict:
+        """The truth as plain JSON values (``truth.json`` of the generator script)."""
+        return {"name": self.name, "kind": self.kind, "axis": self.axis, "null": self.null,
+                "effects": [dataclasses.asdict(effect) for effect in self.truth],
+                "outside_physics": list(self.outside_physics), "position_noise_m": self.position_noise_m,
+                "travel_m": self.travel_m, "period_s": self.period_s, "force_cmd_rms": self.force_cmd_rms,
+                "description": self.description}
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """How to build one case: the effects to conceal (names and target shares) and a seed."""
+
+    name: str
+    kind: str
+    effects: tuple            # effect names
+    target_shares: tuple
+    seed: int
+    outside: tuple = ()       # "flex_mode", "friction_drift" (generic only)
+    axis: str = "x"
+
+
+def blind(recording: Recording) -> Recording:
+    """``recording`` without its truth: the true signals, the effects and true values in the metadata."""
+    channels = {}
+    for name, channel in recording.channels.items():
+        keep = {key: values for key, values in channel.signals.items() if key.split("/", 1)[-1] not in TRUTH_SIGNALS}
+        channels[name] = Channel(name, channel.t_ns, keep, {key: channel.units[key] for key in keep})
+    metadata = {key: value for key, value in recording.metadata.items() if key not in _BLIND_METADATA_DROPPED}
+    return Recording(channels=channels, events=recording.events, metadata=metadata)
+
+
+def case_specs(seed: int = 0) -> list:
+    """The standard case list: every catalogue effect alone at four sizes, mixes of two and three, and
+    24 null cases (half of the generic ones with outside physics)."""
+    rng = np.random.default_rng(seed)
+    specs = []
+    index = 0
+
+    def add(kind, effects, shares, outside=(), axis=None):
+        nonlocal index
+        name = f"{index:03d}-{kind}-" + ("+".join(effects) if effects else "null") + ("-outside" if outside else "")
+        specs.append(CaseSpec(name, kind, tuple(effects), tuple(shares), seed * 100_000 + index, tuple(outside),
+                              axis or ("x", "y")[index % 2]))
+        index += 1
+
+    outside_options = (("flex_mode",), ("friction_drift",), ("flex_mode", "friction_drift"))
+    for effect in GENERIC_EFFECTS:
+        for level, share in enumerate(_TARGET_SHARES):
+            add("generic", (effect,), (share,), outside_options[level % 3] if level % 2 else ())
+    for effect in TABLE_EFFECTS:
+        for share in _TARGET_SHARES:
+            add("table", (effect,), (share,))
+    for number in range(12):
+        size = 2 if number < 8 else 3
+        chosen = tuple(rng.choice(GENERIC_EFFECTS, size=size, replace=False))
+        shares = tuple(float(rng.choice(_TARGET_SHARES[1:])) for _ in chosen)
+        add("generic", chosen, shares, outside_options[number % 3] if number % 2 else ())
+    for number, (table_effect, other) in enumerate((("mass_change", "coulomb_friction"), ("force_gain", "force_ripple"),
+                                                    ("mass_change", "load_force"), ("force_gain", "coulomb_friction"))):
+        add("table", (table_effect, other), (0.15, 0.15))
+    for number in range(20):
+        add("generic", (), (), outside_options[number % 3] if number % 2 else ())
+    for number in range(4):
+        add("table", (), ())
+    return specs
+
+
+def generate_cases(seed: int = 0, *, specs=None) -> list:
+    """Every case of :func:`case_specs` (or of ``specs``), built."""
+    return [build_case(spec) for spec in (case_specs(seed) if specs is None else specs)]
+
+
+# ---------------------------------------------------------------------------------------------- generic
+
+
+def _generic_plant(rng, outside: tuple):
+    mass = float(np.exp(rng.uniform(np.log(0.5), np.log(20.0))))
+    viscous = float(rng.uniform(2.0, 30.0) * math.sqrt(mass / 2.0))
+    command_gain = float(np.exp(rng.uniform(np.log(0.2), np.log(5.0))))
+    lag = float(rng.choice((0.0, 0.2e-3, 0.5e-3, 1e-3)))
+    rate = float(rng.choice((500.0, 1000.0, 2000.0, 4000.0, 5000.0, 10_000.0)))
+    controller = str(rng.choice(("pid", "pid+ff")))
+    noise = float(rng.uniform(0.2e-6, 1.0e-6))
+    resolution = float(rng.choice((0.1e-6, 0.5e-6, 1e-6)))
+    fields = dict(mass_kg=mass, viscous_N_s_per_m=viscous, command_gain=command_gain, force_lag_s=lag, rate_hz=rate,
+                  controller=controller, encoder_resolution_m=resolution, position_noise_m=noise)
+    if "flex_mode" in outside:
+        fields.update(flex_mass_kg=float(mass * rng.uniform(0.05, 0.2)), flex_frequency_hz=float(rng.uniform(60, 150)),
+                      flex_damping_ratio=float(rng.uniform(0.02, 0.08)))
+    if "friction_drift" in outside:
+        fields.update(friction_drift=float(rng.choice((-1, 1)) * rng.uniform(0.2, 0.4)))
+    return GenericAxis(**fields)
+
+
+def _generic_experiment(rng) -> tuple:
+    experiment = str(rng.choice(("moves", "moves", "moves-one-way", "prbs", "sine")))
+    distance = float(rng.uniform(5e-3, 12e-3) if experiment == "moves-one-way" else rng.uniform(10e-3, 40e-3))
+    settings = GenericExperiment(distance_m=distance, move_s=float(rng.uniform(0.2, 0.5)),
+                                 dwell_s=float(rng.uniform(0.15, 0.4)),
+                                 prbs_amplitude_m=float(rng.uniform(0.05e-3, 0.2e-3)),
+                                 sine_frequency_hz=float(rng.uniform(0.5, 1.5)))
+    duration = float(rng.choice((10.0, 12.0, 15.0)))
+    return experiment, settings, duration
+
+
+_FORCE_LIKE = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m")
+
+
+def _in_command_units(effect: Effect, command_gain: float) -> dict:
+    return {key: (value / command_gain if key in _FORCE_LIKE else value) for key, value in effect.parameters.items()}
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def _effect_for(name: str, share: float, axis: str, nominal: Channel, prefix: str, gain: float, period: float,
+                duration: float, rng) -> Effect:
+    """The effect ``name`` sized for ``share`` of the nominal run's RMS force command (in N: × ``gain``)."""
+    force = _rms(nominal[f"{prefix}/force_cmd"]) * gain
+    position = nominal[f"{prefix}/pos_true"]
+    velocity = nominal[f"{prefix}/vel_true"]
+    moving = max(float(np.mean(np.abs(velocity) > 1e-4)), 0.05)
+    low, high = float(position.min()), float(position.max())
+    travel = max(high - low, 1e-3)
+    if name == "coulomb_friction":
+        return Effect(name, {"Fc_N": share * force / math.sqrt(moving)}, axis)
+    if name == "stribeck_friction":
+        fc = 0.7 * share * force / math.sqrt(moving)
+        return Effect(name, {"Fc_N": fc, "Fs_N": fc * float(rng.uniform(1.5, 2.5)),
+                             "vs_m_s": float(rng.uniform(0.1, 0.3)) * max(_rms(velocity), 1e-3)}, axis)
+    if name == "force_ripple":
+        period_m = float(min(rng.uniform(1e-3, 8e-3), travel / 3))
+        return Effect(name, {"period_m": period_m, "amplitude_N": share * force * math.sqrt(2.0),
+                             "phase_rad": float(rng.uniform(0, 2 * math.pi))}, axis)
+    if name == "load_force":
+        return Effect(name, {"F_N": float(rng.choice((-1, 1))) * share * force}, axis)
+    if name == "position_spring":
+        x0 = low + float(rng.uniform(0.2, 0.8)) * travel
+        return Effect(name, {"k_N_per_m": share * force / max(_rms(position - x0), 1e-4), "x0_m": x0}, axis)
+    if name == "step_disturbance":
+        fraction = float(rng.uniform(0.35, 0.65))
+        return Effect(name, {"F_N": float(rng.choice((-1, 1))) * share * force / math.sqrt(1 - fraction),
+                             "t_s": fraction * duration}, axis)
+    if name == "command_delay":
+        samples = {0.04: 0.5, 0.08: 1.0, 0.15: 2.0, 0.3: 3.0}.get(share, 1.0)
+        return Effect(name, {"delay_s": samples * period}, axis)
+    raise ValueError(f"no concealed form for effect {name!r}")
+
+
+def _scaled(effect: Effect, factor: float) -> Effect:
+    keys = {"coulomb_friction": ("Fc_N",), "stribeck_friction": ("Fc_N", "Fs_N"), "force_ripple": ("amplitude_N",),
+            "load_force": ("F_N",), "position_spring": ("k_N_per_m",), "step_disturbance": ("F_N",),
+            "command_delay": ("delay_s",), "mass_change": ("dM_kg",)}
+    parameters = dict(effect.parameters)
+    if effect.name == "force_gain":
+        parameters["gain"] = 1.0 + (parameters["gain"] - 1.0) * factor
+    else:
+        for key in keys[effect.name]:
+            parameters[key] *= factor
+    return Effect(effect.name, parameters, effect.axis)
+
+
+def _contributions(run, effects: list, axis: str, full: Recording, without_all: Recording) -> list:
+    """(share, position RMS m) of each effect: the full run against the run without that one effect."""
+    channel = full.channel(f"{axis}/position_loop")
+    command = channel[f"{axis}/force_cmd"]
+    reference_rms = max(_rms(command), 1e-12)
+    results = []
+    for index in range(len(effects)):
+        other = without_all if len(effects) == 1 else run(effects[:index] + effects[index + 1:])
+        other_channel = other.channel(f"{axis}/position_loop")
+        share = _rms(command - other_channel[f"{axis}/force_cmd"]) / reference_rms
+        position = _rms(channel[f"{axis}/pos_true"] - other_channel[f"{axis}/pos_true"])
+        results.append((share, position))
+    return results
+
+
+def _conceal(run, effects: list, axis: str, nominal: Recording, noise: float) -> tuple:
+    """Halve every effect that shows in the position by more than ``noise`` (RMS), a few times at most."""
+    for _ in range(_HIDE_ATTEMPTS):
+        full = run(effects)
+        contributions = _contributions(run, effects, axis, full, nominal)
+        loud = [i for i, (_, position) in enumerate(contributions) if position >= 0.9 * noise]
+        if not loud:
+            return effects, full, contributions
+        effects = [_scaled(e, 0.5) if i in loud else e for i, e in enumerate(effects)]
+    full = run(effects)
+    return effects, full, _contributions(run, effects, axis, full, nominal)
+
+
+def _build_generic(spec: CaseSpec) -> ConcealedCase:
+    from workbench.model_file import generic_model_toml
+
+    rng = np.random.default_rng(spec.seed)
+    axis_name = spec.axis
+    for _ in range(10):  # a plant whose nominal loop is stable and does not saturate
+        axis = _generic_plant(rng, spec.outside)
+        experiment, experiment_settings, duration = _generic_experiment(rng)
+        if experiment == "moves-one-way" and "position_spring" in spec.effects:
+            experiment = "moves"
+
+        def run(effects, axis=axis, experiment=experiment, experiment_settings=experiment_settings,
+                duration=duration):
+            return simulate_generic(axis, GenericSettings(experiment=experiment, duration_s=duration, axis=axis_name,
+                                                          effects=tuple(effects), seed=spec.seed,
+                                                          experiment_settings=experiment_settings))
+        nominal = run([])
+        channel = nominal.channel(f"{axis_name}/position_loop")
+        error = channel[f"{axis_name}/ref"] - channel[f"{axis_name}/pos_true"]
+        if np.all(np.isfinite(error)) and np.max(np.abs(error)) < 2e-3:
+            break
+    else:
+        raise RuntimeError(f"case {spec.name}: no stable plant drawn")
+    prefix = axis_name
+    effects = [_effect_for(name, share, axis_name, channel, prefix, axis.command_gain, axis.period_s, duration, rng)
+               for name, share in zip(spec.effects, spec.target_shares)]
+    full, contributions = nominal, []
+    if effects:
+        effects, full, contributions = _conceal(run, effects, axis_name, nominal, axis.position_noise_m)
+    full_channel = full.channel(f"{axis_name}/position_loop")
+    truth = tuple(TruthEffect(e.name, e.axis, dict(e.parameters), float(share), float(position),
+                              bool(position < axis.position_noise_m), _in_command_units(e, axis.command_gain))
+                  for e, (share, position) in zip(effects, contributions))
+    position = full_channel[f"{axis_name}/pos_true"]
+    return ConcealedCase(
+        name=spec.name, kind="generic", axis=axis_name, recording=full, sim_recording=None, truth=truth,
+        outside_physics=spec.outside, position_noise_m=axis.position_noise_m,
+        travel_m=float(position.max() - position.min()), period_s=axis.period_s,
+        force_cmd_rms=_rms(full_channel[f"{axis_name}/force_cmd"]),
+        model_toml=generic_model_toml(axis, axis_name=axis_name, effects=effects, experiment=experiment,
+                                      duration_s=duration, experiment_settings=experiment_settings),
+        description={"experiment": experiment, "duration_s": duration, "rate_hz": axis.rate_hz,
+                     "controller": axis.controller, "mass_kg": axis.mass_kg,
+                     "viscous_N_s_per_m": axis.viscous_N_s_per_m, "command_gain": axis.command_gain,
+                     "force_lag_s": axis.force_lag_s, "flex_mass_kg": axis.flex_mass_kg,
+                     "friction_drift": axis.friction_drift})
+
+
+# ---------------------------------------------------------------------------------------------- table
+
+
+def _build_table(spec: CaseSpec) -> ConcealedCase:
+    from workbench.experiments import ExperimentSettings
+    from workbench.parameters import default_table
+    from workbench.simulation import SimulationSettings, simulate
+
+    rng = np.random.default_rng(spec.seed)
+    axis_name = spec.axis
+    experiment = str(rng.choice(("circle", "s-curve", "prbs")))
+    controller = str(rng.choice(("pid", "adaptive")))
+    duration = float(rng.choice((10.0, 12.0)))
+    noise = float(rng.uniform(0.3e-6, 1.0e-6))
+    experiment_settings = ExperimentSettings(
+        sine_amplitude_m=float(rng.uniform(5e-3, 15e-3)), sine_frequency_hz=float(rng.uniform(0.3, 0.8)),
+        s_curve_distance_m=float(rng.uniform(5e-3, 20e-3)), s_curve_move_s=float(rng.uniform(0.5, 0.9)),
+        s_curve_start_s=2.0, s_curve_startup_step=False, prbs_amplitude_m=float(rng.uniform(0.2e-3, 0.5e-3)))
+    table = default_table()
+    mass = table.axis(axis_name).moving_mass_kg
+
+    def run(effects, seed=spec.seed):
+        return simulate(SimulationSettings(experiment=experiment, controller=controller, duration_s=duration,
+                                           effects=tuple(effects), seed=seed, position_noise_m=noise,
+                                           experiment_settings=experiment_settings))
+    nominal = run([])
+    channel = nominal.channel(f"{axis_name}/position_loop")
+    force = _rms(channel[f"{axis_name}/force_cmd"])
+    acceleration_force = mass * _rms(np.gradient(channel[f"{axis_name}/vel_true"], channel.t_s))
+    effects = []
+    for name, share in zip(spec.effects, spec.target_shares):
+        if name == "mass_change":
+            # dM·a is the force the extra mass asks for: share × the RMS force command
+            dM = float(rng.choice((-1, 1))) * share * force / max(acceleration_force, 1e-9) * mass
+            effects.append(Effect(name, {"dM_kg": dM}, axis_name))
+        elif name == "force_gain":
+            effects.append(Effect(name, {"gain": 1.0 + float(rng.choice((-1, 1))) * share}, axis_name))
+        else:
+            effects.append(_effect_for(name, share, axis_name, channel, axis_name, 1.0, 1e-3, duration, rng))
+    for i, effect in enumerate(effects):  # a lighter table would not stay > 0
+        if effect.name == "mass_change" and effect.value("dM_kg") < -0.5 * mass:
+            effects[i] = Effect("mass_change", {"dM_kg": -0.5 * mass}, axis_name)
+    sim = nominal
+    full, contributions = nominal, []
+    if effects:
+        effects, full, contributions = _conceal(run, effects, axis_name, nominal, noise)
+    elif spec.seed % 2:
+        full = run([], seed=spec.seed + 50_000)  # a null whose noise differs from its --sim
+    full_channel = full.channel(f"{axis_name}/position_loop")
+    truth = tuple(TruthEffect(e.name, e.axis, dict(e.parameters), float(share), float(position), bool(position < noise),
+                              dict(e.parameters))
+                  for e, (share, position) in zip(effects, contributions))
+    position = full_channel[f"{axis_name}/pos_true"]
+    return ConcealedCase(
+        name=spec.name, kind="table", axis=axis_name, recording=full, sim_recording=sim, truth=truth,
+        outside_physics=(), position_noise_m=noise, travel_m=float(position.max() - position.min()), period_s=1e-3,
+        force_cmd_rms=_rms(full_channel[f"{axis_name}/force_cmd"]), model_toml=None,
+        description={"experiment": experiment, "controller": controller, "duration_s": duration, "rate_hz": 1000.0,
+                     "sim_seed_differs": bool(not effects and spec.seed % 2)})
+
+
+def build_case(spec: CaseSpec) -> ConcealedCase:
+    """The case ``spec`` describes (deterministic: the same spec gives the same case)."""
+    if spec.kind == "generic":
+        return _build_generic(spec)
+    if spec.kind == "table":
+        return _build_table(spec)
+    raise ValueError(f"case kind must be 'generic' or 'table', got {spec.kind!r}")
