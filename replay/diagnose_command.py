@@ -65,6 +65,10 @@ def _run(arguments) -> int:
     result = diagnose(recording, axis=arguments.axis, sim=sim, train_fraction=arguments.train_fraction,
                       validate=validate)
     report = {"recording": str(arguments.file), **result.report}
+    from replay.closed_loop_fit import closed_loop_fit
+
+    report["fit"]["closed_loop"] = closed_loop_fit(report, recording, sim, axis=arguments.axis,
+                                                   train_fraction=arguments.train_fraction)
     text = json.dumps(report, indent=2) + "\n"
     replace_atomically(arguments.json, lambda temporary: temporary.write_text(text), option="--json")
     if arguments.model_out is not None:
@@ -83,6 +87,10 @@ def _summary(report: dict) -> None:
     print(f"axis {report['axis']}: relative force error on the held-out part "
           f"{100 * fit['nominal']['rel_force_error_test']:.2f} % (nominal) -> "
           f"{100 * fit['augmented']['rel_force_error_test']:.2f} % (augmented)")
+    closed = fit.get("closed_loop", {})
+    if "nominal_position_fit_pct" in closed:
+        print(f"  closed-loop re-simulation, position fit on the held-out part: {closed['nominal_position_fit_pct']:.2f} % "
+              f"(nominal) -> {closed['augmented_position_fit_pct']:.2f} % (augmented)")
     for effect in report["effects"]:
         values = ", ".join(f"{k}={v:.4g}" for k, v in effect["parameters"].items())
         print(f"  effect {effect['id']}: {values} ({effect['where']})")

@@ -1,0 +1,40 @@
+"""Diagnosis step 5 on this table: a closed-loop re-simulation with the diagnosed effect fits the position better."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from replay.closed_loop_fit import closed_loop_fit, position_fit_percent
+from workbench.recording import Channel, Recording
+
+
+def _workbench(*arguments):
+    return subprocess.run([sys.executable, "-m", "workbench.cli", *arguments], capture_output=True, text=True, timeout=600)
+
+
+def test_the_augmented_model_re_simulates_the_position_better(tmp_path):
+    common = ["--experiment", "circle", "--controller", "adaptive", "--duration", "6", "--noise", "2e-7"]
+    real, sim = tmp_path / "real.mcap", tmp_path / "sim.mcap"
+    assert _workbench("simulate", *common, "--effect", "coulomb_friction:Fc_N=3", "-o", str(real)).returncode == 0
+    assert _workbench("simulate", *common, "-o", str(sim)).returncode == 0
+    result = _workbench("diagnose", str(real), "--sim", str(sim), "--json", str(tmp_path / "d.json"))
+    assert result.returncode == 0, result.stderr
+    closed = json.loads((tmp_path / "d.json").read_text())["fit"]["closed_loop"]
+    assert closed["augmented_effects"] == ["coulomb_friction"]
+    assert closed["augmented_position_fit_pct"] > closed["nominal_position_fit_pct"] + 1.0
+    assert closed["augmented_position_fit_pct"] > 99.0
+    assert "closed-loop re-simulation" in result.stdout
+
+
+def test_a_foreign_recording_is_not_re_simulated():
+    t_ns = np.arange(1000, dtype=np.int64) * 1_000_000
+    signals = {"x/pos": np.sin(t_ns / 1e9), "x/force_cmd": np.cos(t_ns / 1e9)}
+    recording = Recording({"x/position_loop": Channel("x/position_loop", t_ns, signals, {k: "m" for k in signals})})
+    assert "skipped" in closed_loop_fit({"effects": []}, recording, axis="x", train_fraction=0.6)
+
+
+def test_position_fit_formula():
+    x = np.array([0.0, 1.0, 2.0, 3.0])
+    assert position_fit_percent(x, x) == 100.0
+    assert position_fit_percent(x, np.full(4, x.mean())) == 0.0
