@@ -29,6 +29,8 @@ def register(commands) -> None:
     split.add_argument("--validate", type=Path, metavar="OTHER.mcap", help="another recording held out as a whole")
     diagnose.add_argument("--json", type=Path, required=True, metavar="OUT.json", help="write the report as JSON")
     diagnose.add_argument("--model-out", type=Path, metavar="MODEL.toml", help="write the augmented model file")
+    diagnose.add_argument("--report", type=Path, metavar="OUT.html",
+                          help="write an HTML page with figures of the force residuals before and after")
     diagnose.add_argument("--view", action="store_true",
                           help="show the force residuals before and after in rerun (an .rrd beside OUT.json without a display)")
     diagnose.set_defaults(run=_run)
@@ -56,7 +58,7 @@ def _run(arguments) -> int:
     from workbench.diagnosis import diagnose
     from workbench.files import replace_atomically
 
-    for path, option in ((arguments.json, "--json"), (arguments.model_out, "--model-out")):
+    for path, option in ((arguments.json, "--json"), (arguments.model_out, "--model-out"), (arguments.report, "--report")):
         if path is not None and not path.resolve().parent.is_dir():
             raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")
     recording = _read(arguments.file, "REAL.mcap")
@@ -74,6 +76,15 @@ def _run(arguments) -> int:
     if arguments.model_out is not None:
         model = result.model_toml()
         replace_atomically(arguments.model_out, lambda temporary: temporary.write_text(model), option="--model-out")
+    if arguments.report is not None:
+        from views.report import write_diagnosis_report
+
+        fit = report["fit"]
+        write_diagnosis_report(result.residuals, arguments.axis, arguments.report,
+                               summary=f"{arguments.file}: held-out relative force error "
+                                       f"{100 * fit['nominal']['rel_force_error_test']:.2f} % nominal, "
+                                       f"{100 * fit['augmented']['rel_force_error_test']:.2f} % augmented; effects: "
+                                       + (", ".join(e["id"] for e in report["effects"]) or "none"))
     if arguments.view:
         from views.rerun_view import show_residuals
 

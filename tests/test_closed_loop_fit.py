@@ -18,13 +18,16 @@ def test_the_augmented_model_re_simulates_the_position_better(tmp_path):
     real, sim = tmp_path / "real.mcap", tmp_path / "sim.mcap"
     assert _workbench("simulate", *common, "--effect", "coulomb_friction:Fc_N=3", "-o", str(real)).returncode == 0
     assert _workbench("simulate", *common, "-o", str(sim)).returncode == 0
-    result = _workbench("diagnose", str(real), "--sim", str(sim), "--json", str(tmp_path / "d.json"))
+    result = _workbench("diagnose", str(real), "--sim", str(sim), "--json", str(tmp_path / "d.json"),
+                        "--report", str(tmp_path / "d.html"))
     assert result.returncode == 0, result.stderr
     closed = json.loads((tmp_path / "d.json").read_text())["fit"]["closed_loop"]
     assert closed["augmented_effects"] == ["coulomb_friction"]
     assert closed["augmented_position_fit_pct"] > closed["nominal_position_fit_pct"] + 1.0
     assert closed["augmented_position_fit_pct"] > 99.0
     assert "closed-loop re-simulation" in result.stdout
+    page = (tmp_path / "d.html").read_text()
+    assert "Force residuals before and after" in page and "data:image/png;base64," in page and "<script" not in page
 
 
 def test_a_foreign_recording_is_not_re_simulated():

@@ -18,7 +18,7 @@ import numpy as np
 from workbench.errors import InputError
 from workbench.files import replace_atomically
 
-__all__ = ["Figure", "report_figures", "write_report", "register"]
+__all__ = ["Figure", "report_figures", "write_report", "diagnosis_figures", "write_diagnosis_report", "register"]
 
 MM, UM = 1e3, 1e6
 PARAMETERS = ("a1", "a2", "b0", "b1")
@@ -212,12 +212,47 @@ def write_report(runs: list, path) -> Path:
     if not figures:
         raise InputError("none of the recordings is one of the paper's experiments (speed-step, square, line-square, "
                          "line-sine, circle, s-curve with a disturbance, or an adaptive run); no figure to draw")
+    return _write_html(path, "LSRM X-Y table: the paper's experiments",
+                       f"Runs: {', '.join(name for name, _ in runs)}.", figures)
+
+
+def diagnosis_figures(residuals: dict, axis: str) -> list:
+    """Force residuals before (nominal) and after (augmented) a diagnosis: over time, their spectrum and
+    their distribution; ``residuals`` is name -> (t s, residual N)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (over_time, spectrum) = plt.subplots(2, 1, figsize=(10, 6))
+    captions = []
+    for name, (t_s, residual) in residuals.items():
+        t_s, residual = np.asarray(t_s), np.asarray(residual)
+        over_time.plot(t_s, residual, linewidth=0.7, label=name)
+        if residual.size > 8:
+            period = float(np.median(np.diff(t_s)))
+            power = np.abs(np.fft.rfft(residual - residual.mean())) ** 2
+            frequency = np.fft.rfftfreq(residual.size, period)
+            spectrum.semilogy(frequency[1:], power[1:] + 1e-30, linewidth=0.7, label=name)
+        captions.append(f"{name}: RMS {float(np.sqrt(np.mean(residual ** 2))):.3g} N")
+    over_time.set(xlabel="t (s)", ylabel=f"{axis.upper()} force residual (N)", title="residual of the force command")
+    spectrum.set(xlabel="frequency (Hz)", ylabel="power", title="residual spectrum")
+    over_time.legend(fontsize=7)
+    return [Figure("diagnosis", f"Force residuals before and after, {axis.upper()} axis", _png(figure), "; ".join(captions))]
+
+
+def write_diagnosis_report(residuals: dict, axis: str, path, *, summary: str = "") -> Path:
+    """The HTML page of a diagnosis' residual figures."""
+    return _write_html(path, f"Diagnosis of the {axis.upper()} axis", summary, diagnosis_figures(residuals, axis))
+
+
+def _write_html(path, title: str, introduction: str, figures: list) -> Path:
+    """One offline HTML file: ``title``, a paragraph, and ``figures`` with captions (inline PNG)."""
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-             "<title>LSRM X-Y table: the paper's experiments</title>",
+             f"<title>{html.escape(title)}</title>",
              "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
              "figure{margin:2em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#444}</style></head><body>",
-             "<h1>LSRM X-Y table: the paper's experiments</h1>",
-             f"<p>Runs: {html.escape(', '.join(name for name, _ in runs))}.</p>"]
+             f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(introduction)}</p>"]
     for figure in figures:
         encoded = base64.b64encode(figure.png).decode("ascii")
         parts.append(f"<figure><h2>{html.escape(figure.paper)}: {html.escape(figure.title)}</h2>"
