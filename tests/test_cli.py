@@ -61,7 +61,8 @@ def test_model_file_effects_reach_the_simulation(tmp_path):
 
 
 @pytest.mark.parametrize("command", [[], ["simulate"], ["demo"], ["info"], ["export"], ["recover"], ["import"], ["capture"],
-                                     ["capture", "udp"], ["emulate-target"], ["view"], ["report"]])
+                                     ["capture", "udp"], ["emulate-target"], ["view"], ["report"],
+                                     ["replay"], ["redesign"], ["sweep"], ["diagnose"]])
 def test_help_on_every_command(command):
     result = _run(*command, "--help")
     assert result.returncode == 0 and "usage" in result.stdout

@@ -46,7 +46,7 @@ COMMAND_MODULES = (
 def _build_parser() -> argparse.ArgumentParser:
     from workbench.experiments import EXPERIMENTS
 
-    parser = _Parser(prog="workbench", description="Simulate and study the LSRM X-Y table of Pan, Cheung & Zou (2012).")
+    parser = _Parser(prog="workbench", description="Simulate, record, replay, view and diagnose positioning tables; the first is the LSRM X-Y table of Pan, Cheung & Zou (2012).")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     simulate = commands.add_parser("simulate", help="simulate one of the paper's experiments",
