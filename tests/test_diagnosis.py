@@ -162,3 +162,16 @@ def test_cli_bad_input_exit_2_and_no_output(tmp_path, capsys):
     assert main(["diagnose", str(tmp_path / "missing.mcap"), "--json", str(out)]) == 2
     assert "no file" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_foreign_ripple_period_is_refined_to_one_term():
+    recording = _foreign(Fc=0.0)
+    channel = recording.channels["x/position_loop"]
+    x = channel["x/pos"]
+    force = channel["x/force_cmd"] - 0.4 * np.sin(2 * np.pi * x / 3.7e-3 + 0.3)
+    rippled = Recording({"x/position_loop": Channel("x/position_loop", channel.t_ns, {"x/pos": x, "x/force_cmd": force},
+                                                    {"x/pos": "m", "x/force_cmd": "N"})})
+    effects = [e for e in diagnose(rippled).report["effects"] if e["id"] == "force_ripple"]
+    assert len(effects) == 1  # no side bands taken for further ripples
+    assert effects[0]["parameters"]["period_m"] == pytest.approx(3.7e-3, rel=0.01)
+    # (the amplitude is lowered by the 50 Hz filter where the motion crosses the ripple fast: not checked here)

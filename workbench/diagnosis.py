@@ -9,6 +9,9 @@ held-out error (a split that respects time, or another recording), lowers an inf
 computed with the effective number of samples of the correlated residual, is larger than its
 Newey–West (HAC) 95 % interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
 What remains is described as unexplained residual (frequency, position, velocity, time) in N.
+With a ``--sim`` of the same run, the simulation's own residual is subtracted sample by sample when that
+predicts the held-out force better than the fitted nominal lag; a chosen ripple's period is refined by
+least squares.
 
 Signs follow the plant, ``M dv/dt = g·F − B v + f_effects``: the force command is
 ``F = (M a + B v − f_effects)/g``, so a ``load_force`` F_N appears in the command as ``−F_N`` and a
@@ -44,6 +47,11 @@ STRIBECK_SPEED_SHARE = 0.25
 #: a narrow spectral peak of the final residual is reported from this frequency up (slower: the motion's own period)
 MINIMUM_PEAK_HZ = 2.0
 MAX_RIPPLES = 4
+#: a ripple's period is refined by least squares within this share of its spectral peak
+RIPPLE_SEARCH_SHARE = 0.05
+#: a --sim is compared sample by sample when its position agrees with the recording's to this share of the
+#: recording's position spread (RMS): the same experiment, the effects concealed by the loop
+PAIRED_POSITION_SHARE = 0.05
 #: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
 CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
               "mass_change", "command_delay", "force_gain", "step_disturbance")
@@ -368,17 +376,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
     if len(ripples) < MAX_RIPPLES:
         found = _spatial_period(rows, residual, train & real, ripples)
         if found is not None:
-            period = found[0]
-            angle = 2 * np.pi * rows.x / period
-            columns = np.column_stack([-np.sin(angle), -np.cos(angle)]) * on[:, None]
-
-            def parameters(c, _):
-                return {"period_m": period, "amplitude_N": float(math.hypot(c[0], c[1])),
-                        "phase_rad": float(math.atan2(c[1], c[0]))}
-            terms.append(Term("force_ripple", columns, parameters,
-                              f"position: period {period * 1e3:.4g} mm (spatial spectrum of the residual)",
-                              "a force that repeats with position (cogging, magnet or screw pitch, a look-up table's error)",
-                              {"period_m": period}))
+            terms.append(_ripple_term(rows, found[0], on))
     if with_sim and "mass_change" not in names:
         terms.append(Term("mass_change", (rows.a * on)[:, None], lambda c, _: {"dM_kg": c[0]},
                           "acceleration: the force command scales with a",
@@ -399,6 +397,41 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         if step is not None:
             terms.append(step)
     return terms
+
+
+def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
+    angle = 2 * np.pi * rows.x / period
+    columns = np.column_stack([-np.sin(angle), -np.cos(angle)]) * on[:, None]
+
+    def parameters(c, _):
+        return {"period_m": period, "amplitude_N": float(math.hypot(c[0], c[1])),
+                "phase_rad": float(math.atan2(c[1], c[0]))}
+    return Term("force_ripple", columns, parameters,
+                f"position: period {period * 1e3:.4g} mm (spatial spectrum of the residual, refined by least squares)",
+                "a force that repeats with position (cogging, magnet or screw pitch, a look-up table's error)",
+                {"period_m": period})
+
+
+def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarray, train: np.ndarray,
+                   on: np.ndarray) -> Term:
+    """The ripple's period moved to the least training error of the whole design (a local search within
+    ±RIPPLE_SEARCH_SHARE of the spectral peak, then around the best point): an error of the period leaves
+    side bands in the residual that would otherwise be taken for further ripples."""
+    period = term.shape["period_m"]
+    x, X, y = rows.x[train], design[train], target[train]
+    weight = on[train][:, None]
+
+    def error(p):
+        angle = 2 * np.pi * x / p
+        trial = np.column_stack([X, np.column_stack([np.sin(angle), np.cos(angle)]) * weight])
+        _, r = _fit(trial, y)
+        return float(r @ r)
+    half = RIPPLE_SEARCH_SHARE
+    for _ in range(3):
+        grid = period * np.linspace(1 - half, 1 + half, 21)
+        period = float(grid[int(np.argmin([error(p) for p in grid]))])
+        half /= 10
+    return _ripple_term(rows, period, on)
 
 
 def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
@@ -557,13 +590,16 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     is_real = np.ones(train.size, bool)
     nominal_info = None
     sim_data = None
+    paired = None
     if sim is not None:
         nominal_info = _simulation_nominal(sim, axis)
         sim_data = prepare(sim, axis, what="--sim")
-        parts.append(sim_data)
-        train = np.r_[train, np.ones(sim_data.t.size, bool)]
-        test = np.r_[test, np.zeros(sim_data.t.size, bool)]
-        is_real = np.r_[is_real, np.zeros(sim_data.t.size, bool)]
+        paired = _paired_residual(real, sim_data, nominal_info, train) if held is None else None
+        if paired is None:
+            parts.append(sim_data)
+            train = np.r_[train, np.ones(sim_data.t.size, bool)]
+            test = np.r_[test, np.zeros(sim_data.t.size, bool)]
+            is_real = np.r_[is_real, np.zeros(sim_data.t.size, bool)]
     rows = _rows(parts, mass=1.0)
     recording_rows = np.zeros(train.size)
     recording_rows[:real.t.size] = 1.0  # a step disturbance belongs to the run it happened in
@@ -572,7 +608,13 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     threshold = MINIMUM_FORCE_SHARE * force_rms
 
     # nominal model: known part (with --sim) and free base columns
-    if nominal_info is not None:
+    if paired is not None:
+        # the simulation of the same experiment, sample by sample: its own residual against the model (lag,
+        # sampling, the look-up table, the loop's answer to the noise) is subtracted; no nominal column is left
+        known = _nominal_known(nominal_info, real, rows.velocity_floor) + paired
+        base = np.zeros((rows.t.size, 0))
+        base_names = []
+    elif nominal_info is not None:
         known = np.concatenate([_nominal_known(nominal_info, p, rows.velocity_floor) for p in parts])
         base = rows.jerk[:, None]  # the sub-sample lag (zero-order hold, current loop) belongs to the nominal
         base_names = ["lag"]
@@ -590,7 +632,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
-    if sim is not None:
+    if sim is not None and paired is None:
         sim_only = ~is_real
         shared = _select(rows, target, base, sim_only & train, np.zeros_like(train), np.ones_like(train), threshold,
                          with_sim=True, only=("force_ripple", "mass_change", "force_gain", "coulomb_friction",
@@ -609,7 +651,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
-    fit_rows = (is_real if held is None else train) if sim is None else (train | (is_real & ~test) if held is None else train)
+    fit_rows = (is_real if held is None else train) if sim is None or paired is not None else (train | (is_real & ~test) if held is None else train)
     all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
     covariance = _hac_covariance(design[fit_rows], all_residual)
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
@@ -617,7 +659,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     context = {"coefficients": blocks[1:], "mass": mass_estimate}
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
-    nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real)
+    nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
+                                                   paired is not None)
     if nominal_info is None:
         context["mass"] = float(nominal_coefficients[0])
     effects, model_effects = [], []
@@ -653,7 +696,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
 
     real_rows = is_real
     final_residual = rows.force - augmented_prediction
-    reference_rms = _rms(final_residual[~is_real]) if sim is not None else None
+    reference_rms = _rms(final_residual[~is_real]) if sim is not None and paired is None else None
     unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, reference_rms)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted)
     fit = {}
@@ -714,8 +757,38 @@ def _nominal_lag(info, coefficients, names, data) -> float:
     return float(coefficients[names.index("lag")] / mass) if mass else 0.0
 
 
-def _nominal_report(info, coefficients, covariance, names, data) -> tuple:
+def _paired_residual(real: KinematicData, sim: KinematicData, info: dict, train: np.ndarray) -> np.ndarray | None:
+    """The simulation's own residual against its model at the recording's rows, when the two are the same
+    experiment — the same rate, the simulation covering the recording's rows, positions that agree to
+    :data:`PAIRED_POSITION_SHARE` of the recording's position spread (RMS) — and when subtracting it
+    predicts the recording's held-out force better than the fitted nominal lag does (it does not when the
+    two runs differ in their noise); else None."""
+    if abs(sim.rate_hz - real.rate_hz) > 1e-6 * real.rate_hz or sim.t[0] > real.t[0] + 0.5 / real.rate_hz \
+            or sim.t[-1] < real.t[-1] - 0.5 / real.rate_hz:
+        return None
+    position = np.interp(real.t, sim.t, sim.x)
+    if _rms(real.x - position) > PAIRED_POSITION_SHARE * float(np.std(real.x)):
+        return None
+    floor = 0.005 * float(np.percentile(np.abs(sim.v), 99))
+    own = sim.force - _nominal_known(info, sim, floor)
+    paired = np.interp(real.t, sim.t, own)
+    # the alternative: the nominal lag fitted on the training rows of both runs
+    residual = real.force - _nominal_known(info, real, floor)
+    lag, _ = _fit(np.r_[real.jerk[train], sim.jerk][:, None], np.r_[residual[train], own])
+    held_out = ~train
+    if not _rms((residual - paired)[held_out]) < _rms((residual - lag[0] * real.jerk)[held_out]):
+        return None
+    return paired
+
+
+def _nominal_report(info, coefficients, covariance, names, data, paired=False) -> tuple:
     errors = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    if paired:
+        report = {"source": "simulation metadata; the simulation's own residual subtracted sample by sample",
+                  "moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"],
+                  "force_gain": info["gain"], "lag_s": None,
+                  "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}
+        return report, {"moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"]}
     lag_index = names.index("lag")
     if info is None:
         mass, viscous = float(coefficients[0]), float(coefficients[1])
@@ -798,7 +871,13 @@ def _select(rows, target, base, train, test, real, threshold, *, with_sim, only,
                 best = (score, term, trial, c, r, predicted)
         if best is None:
             break
-        _, term, design, coefficients, residual, full_residual = best
+        _, term, trial, coefficients, residual, full_residual = best
+        if term.id == "force_ripple":
+            term = _refine_ripple(term, rows, design, target, train, real.astype(float))
+            trial = np.column_stack([design, term.columns])
+            coefficients, residual = _fit(trial[train], target[train])
+            full_residual = target - trial @ coefficients
+        design = trial
         accepted.append(term)
     return accepted
 
