@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from workbench.metrics import summarize
-from workbench.parameters import x_axis, y_axis
+from workbench.parameters import default_table, x_axis, y_axis
 from workbench.simulation import SimulationSettings, simulate
 
 
@@ -111,11 +111,25 @@ def test_velocity_step_reaches_98_percent_in_0_15_s_without_overshoot():
 
 
 def test_the_15_N_disturbance_on_the_s_curve_is_compensated_by_adaptive_control_only():
-    """Adaptive: back within ±5 µm for good before the next move (0.6 s; the paper asks 0.5 s, see
-    the README); PID: never within the dwell."""
+    """Adaptive: back within ±5 µm for good within 0.5 s (the paper); PID: never within the dwell."""
     from workbench.effects import Effect
     disturbance = (Effect("step_disturbance", {"F_N": 15.0, "t_s": 4.4}),)
     pid = summarize(simulate(SimulationSettings(experiment="s-curve", controller="pid", effects=disturbance)))
     adaptive = summarize(simulate(SimulationSettings(experiment="s-curve", controller="adaptive", effects=disturbance)))
     assert pid["axes"]["x"]["disturbance_recovery_s"] is None
-    assert adaptive["axes"]["x"]["disturbance_recovery_s"] is not None
+    assert adaptive["axes"]["x"]["disturbance_recovery_s"] <= 0.5
+
+
+def test_15_N_cannot_be_held_just_past_a_segment_boundary():
+    """Why the S-curve dwells at 21 mm, not 20 mm: right after the boundary at 20 mm even the exact
+    inverse, with the 5 A limit, falls short of −15 N, so no controller holds 15 N there (a ±11 µm
+    limit cycle across the boundary); 1 mm from every boundary the force is there."""
+    from workbench.excitation import _table_and_exact_forces, build_force_to_current_table
+
+    axis = default_table().x
+    table = build_force_to_current_table(axis)
+    positions = np.array([20.01e-3, 20.05e-3, 20.09e-3, 21.0e-3, 19.0e-3])
+    produced = _table_and_exact_forces(positions, np.array([-15.0]), axis.pole_pitch_m, axis.inductance_swing_H,
+                                       table.force_max_N, np.asarray(table.currents), axis.current_limit_A)[1, :, 0]
+    assert np.all(produced[:3] > -14.95), produced
+    assert np.allclose(produced[3:], -15.0, atol=1e-9), produced

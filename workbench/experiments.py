@@ -22,7 +22,9 @@ class ExperimentSettings:
     square_symmetric: bool = False
     sine_amplitude_m: float = 10e-3
     sine_frequency_hz: float = 0.5
-    s_curve_distance_m: float = 20e-3
+    #: 21 mm, not 20: just past the segment boundary at 20 mm the 5 A limit caps the force below the
+    #: 15 N disturbance (docs/parameters.md), and no controller can hold it there
+    s_curve_distance_m: float = 21e-3
     s_curve_move_s: float = 0.5
     s_curve_start_s: float = 3.5
     s_curve_startup_step: bool = True
