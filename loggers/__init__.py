@@ -1,1 +1,1 @@
-"""Capture and files: MCAP writing and reading, importers, hardware capture (comes with the logger issue)."""
+"""Capture and files: MCAP writing and reading, recovery, export, lab-export import and UDP capture."""

@@ -1,1 +1,1 @@
-"""Offline re-runs of identification and design against recordings (comes with the replay issue)."""
+"""Offline re-runs against recordings: identification and its comparison, convergence bounds, redesign, sweeps."""
