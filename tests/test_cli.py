@@ -69,7 +69,9 @@ def test_help_on_every_command(command):
 
 
 def test_workbench_imports_no_io_library():
-    code = "import sys, workbench.simulation, workbench.cli; print([m for m in ('mcap', 'rerun') if m in sys.modules])"
+    code = ("import sys, workbench.simulation, workbench.cli, workbench.diagnosis, workbench.concealed, "
+            "workbench.generic_axis, workbench.metrics, workbench.design; "
+            "print([m for m in ('mcap', 'rerun', 'pandas', 'h5py', 'google.protobuf') if m in sys.modules])")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.stdout.strip() == "[]", result.stderr
 
