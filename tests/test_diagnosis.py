@@ -175,3 +175,21 @@ def test_foreign_ripple_period_is_refined_to_one_term():
     assert len(effects) == 1  # no side bands taken for further ripples
     assert effects[0]["parameters"]["period_m"] == pytest.approx(3.7e-3, rel=0.01)
     # (the amplitude is lowered by the 50 Hz filter where the motion crosses the ripple fast: not checked here)
+
+
+def test_foreign_load_on_a_sine_away_from_zero_is_not_taken_for_a_spring():
+    # one sine about x = 20 mm: x − mean is collinear with a (mass), so only the spring's rest position,
+    # a constant, could rival the load; by convention that constant is the load (docs/diagnosis.md, step 6)
+    rng = np.random.default_rng(3)
+    rate, duration = 1000.0, 12.0
+    t = np.arange(int(duration * rate)) / rate
+    x = 0.02 + 0.01 * np.sin(2 * np.pi * 0.8 * t)
+    v = np.gradient(x, t)
+    a = np.gradient(v, t)
+    force = 2.0 * a + 5.0 * v - 0.3 + 0.02 * rng.standard_normal(t.size)
+    position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
+    report = diagnose(_recording(position, force, rate)).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert report["ambiguous"] == []
+    assert set(effects) == {"load_force"}
+    assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(0.3, rel=0.05)

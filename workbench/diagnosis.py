@@ -907,8 +907,12 @@ def _ambiguities(rows, base, accepted, train, real, with_sim) -> list:
         c = column[train]
         return c - projector_q @ (projector_q.T @ c)
     on = real.astype(float)
+    # the spring is compared with its rest position at the mean position, as its candidate is built: a rest
+    # position away from the mean is a constant, which is load_force by convention (raw x would carry the
+    # mean position as a constant and be taken for the load on any motion whose x is collinear with a)
+    centre = float(np.mean(rows.x[train & real]))
     simple = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
-              "position_spring": rows.x * on, "mass_change": rows.a * on}
+              "position_spring": (rows.x - centre) * on, "mass_change": rows.a * on}
     if with_sim and hasattr(rows, "force_nominal"):
         simple["force_gain"] = rows.force_nominal * on
     elif not with_sim:
