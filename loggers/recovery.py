@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from loggers.mcap_reader import channel_signals, scan
+from workbench.errors import InputError
 from loggers.mcap_writer import DEFAULT_FLUSH_INTERVAL_NS, SOFTWARE_METADATA, McapWriter, write_in_time_order
 
 __all__ = ["recover", "RecoveryReport"]
@@ -35,6 +36,8 @@ class RecoveryReport:
 def recover(source, target, *, flush_interval_ns: int = DEFAULT_FLUSH_INTERVAL_NS) -> RecoveryReport:
     """Write every complete message of the MCAP file ``source`` that can be trusted to ``target``."""
     found = scan(source, mode="salvage")
+    if not (found.channels or found.metadata or found.attachments):
+        raise InputError(f"{source}: no MCAP record found in it, nothing to salvage (is it an MCAP file?)")
     messages = {}
     with McapWriter(target, flush_interval_ns=flush_interval_ns) as writer:
         for name, record in found.metadata.items():

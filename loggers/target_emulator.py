@@ -270,7 +270,7 @@ def register(commands) -> None:
                        ("garbage", "preceded by a garbage datagram")):
         emulate.add_argument(f"--{name}", type=number(f"--{name}", at_least=0, below=1), default=0.0, metavar="P",
                              help=f"probability that a frame is {what} (default 0)")
-    emulate.add_argument("--seed", type=int, default=0, help="seed of the fault plan (default 0)")
+    emulate.add_argument("--seed", type=number("--seed", kind=int, at_least=0), default=0, help="seed of the fault plan (default 0)")
     emulate.add_argument("--report-json", type=Path, metavar="FILE", help="write what was sent and injected as JSON")
     emulate.set_defaults(run=_run_emulate)
 
@@ -287,6 +287,9 @@ def _run_emulate(arguments) -> int:
         raise InputError("--drop, --duplicate and --reorder must add up to less than 1")
     if arguments.report_json is not None and not arguments.report_json.resolve().parent.is_dir():
         raise InputError(f"--report-json: folder {str(arguments.report_json.resolve().parent)!r} does not exist")
+    from workbench.files import refuse_overwriting
+
+    refuse_overwriting({"--report-json": arguments.report_json}, [arguments.recording, arguments.layout])
     if arguments.recording is not None:
         from loggers.mcap_reader import read_recording
 
@@ -303,9 +306,10 @@ def _run_emulate(arguments) -> int:
                             seed=arguments.seed)
     text = json.dumps(asdict(report), indent=2)
     if arguments.report_json is not None:
-        from workbench.cli import _write_atomically
+        from workbench.files import replace_atomically
 
-        _write_atomically(arguments.report_json, text + "\n")
+        replace_atomically(arguments.report_json, lambda temporary: temporary.write_text(text + "\n"),
+                           option="--report-json")
     print(f"emulate-target: sent {report.frames} frames ({report.datagrams} datagrams) in {report.elapsed_s:.2f} s "
           f"at {report.frames_per_s:g} frames/s; injected {report.dropped} dropped, {report.duplicated} duplicated, "
           f"{report.reordered} reordered, {report.garbage} garbage; behind schedule at most {report.max_lag_s * 1e3:.1f} ms",

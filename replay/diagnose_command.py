@@ -18,7 +18,7 @@ def register(commands) -> None:
         description="Inverse dynamics of one axis (force command = M a + B v + effects) against a nominal model: "
                     "the simulation's (--sim) or mass and viscous friction refitted; candidate effects of the "
                     "catalogue are accepted only when they improve the held-out fit and an information criterion, "
-                    "exceed their Newey-West 95 %% interval and move at least 2 %% of the RMS force. Writes the "
+                    "exceed their Newey-West 95 % interval and move at least 2 % of the RMS force. Writes the "
                     "report as JSON and, with --model-out, an augmented model file for workbench simulate --model.")
     diagnose.add_argument("file", type=Path, metavar="REAL.mcap", help="recording with axis/pos and axis/force_cmd")
     diagnose.add_argument("--sim", type=Path, metavar="SIM.mcap", help="simulation of the same experiment (its model is the nominal)")
@@ -58,6 +58,10 @@ def _run(arguments) -> int:
     from workbench.diagnosis import diagnose
     from workbench.files import replace_atomically
 
+    from workbench.files import refuse_overwriting
+
+    refuse_overwriting({"--json": arguments.json, "--model-out": arguments.model_out, "--report": arguments.report},
+                       [arguments.file, arguments.sim, arguments.validate])
     for path, option in ((arguments.json, "--json"), (arguments.model_out, "--model-out"), (arguments.report, "--report")):
         if path is not None and not path.resolve().parent.is_dir():
             raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")

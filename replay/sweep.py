@@ -465,8 +465,10 @@ def sweep(datas, axes=(), *, workers: int | None = None, scheduler=None, progres
 
     steps = sum(grid.shape[0] * data.data.outputs.size for grid, data in zip(grids, datas))
     if scheduler is not None:
-        bar = tqdm(**bar_options) if progress else None
-        _run_on_dask(scheduler, datas, tasks, finished)
+        def start() -> None:  # the bar appears once the scheduler answers
+            nonlocal bar
+            bar = tqdm(**bar_options) if progress else None
+        _run_on_dask(scheduler, datas, tasks, finished, start=start)
     elif workers == 1 or steps < IN_PROCESS_STEPS or len(tasks) == 1:
         bar = tqdm(**bar_options) if progress else None
         for index, task in enumerate(tasks):
@@ -487,7 +489,7 @@ def sweep(datas, axes=(), *, workers: int | None = None, scheduler=None, progres
     return _table(datas, tasks, results, pd)
 
 
-def _run_on_dask(scheduler, datas, tasks, finished) -> None:
+def _run_on_dask(scheduler, datas, tasks, finished, *, start=lambda: None) -> None:
     from dask.distributed import Client, as_completed
 
     client = scheduler if isinstance(scheduler, Client) else None
@@ -497,6 +499,7 @@ def _run_on_dask(scheduler, datas, tasks, finished) -> None:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError, ValueError) as error:
             raise InputError(f"--scheduler {scheduler!r}: cannot connect to a Dask scheduler there ({error})") from None
+    start()
     try:
         tag = uuid.uuid4().hex
         scattered = [client.scatter(data) for data in datas]

@@ -139,3 +139,19 @@ def test_simulation_files_are_deterministic(tmp_path):
     write_recording(recording, tmp_path / "a.mcap")
     write_recording(recording, tmp_path / "b.mcap")
     assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+def test_no_command_writes_over_its_input_or_salvages_a_non_mcap_file(run_file, tmp_path):
+    copy = tmp_path / "run.mcap"
+    copy.write_bytes(run_file.read_bytes())
+    before = copy.read_bytes()
+    _assert_one_line_error(_run("diagnose", str(copy), "--json", str(copy)), "is one of the input files")
+    _assert_one_line_error(_run("report", str(copy), "-o", str(copy)), "is one of the input files")
+    assert copy.read_bytes() == before
+    text = tmp_path / "notes.txt"
+    text.write_text("not a recording\n" * 100)
+    _assert_one_line_error(_run("recover", str(text), "-o", str(tmp_path / "fixed.mcap")), "nothing to salvage")
+    _assert_one_line_error(_run("simulate", "--duration", "1", "-o", str(tmp_path / "s.mcap"), "--summary-json",
+                                str(tmp_path / "no" / "s.json")), "does not exist")
+    _assert_one_line_error(_run("simulate", "--duration", "1", "--summary-json", str(tmp_path)), "is a folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "run.mcap"]

@@ -68,7 +68,7 @@ def _build_parser() -> argparse.ArgumentParser:
                           help="white position measurement noise, standard deviation in m (default 0)")
     simulate.add_argument("--rho", type=number("--rho"), metavar="RHO",
                           help="RLS forgetting factor of both axes, in (0, 1] (default 0.99)")
-    simulate.add_argument("--seed", type=int, default=0, help="random seed (noise, PRBS); same seed, same result")
+    simulate.add_argument("--seed", type=number("--seed", kind=int, at_least=0), default=0, help="random seed (noise, PRBS); same seed, same result")
     simulate.add_argument("--summary-json", type=Path, metavar="FILE", help="write the summary numbers as JSON")
     simulate.add_argument("-o", "--output", type=Path, metavar="RUN.mcap",
                           help="write every loop signal, the events, the summary and the configuration to an MCAP file")
@@ -191,8 +191,7 @@ def _run_simulate(arguments) -> int:
     from workbench.simulation import simulate
 
     settings, table, controllers = _simulation_settings(arguments)
-    if arguments.output is not None and not arguments.output.resolve().parent.is_dir():
-        raise InputError(f"--output: folder {str(arguments.output.resolve().parent)!r} does not exist")
+    _check_outputs(arguments)
     if isinstance(settings, GenericSettings):
         if arguments.view:
             raise InputError("--view shows the table's two axes; a generic model's run can be viewed from its -o file")
@@ -219,8 +218,23 @@ def _run_simulate(arguments) -> int:
     return 0
 
 
+def _check_outputs(arguments) -> None:
+    """Refuse, before any work, output paths whose folder is missing, that are folders, or that are inputs."""
+    from workbench.files import refuse_overwriting
+
+    outputs = {"--summary-json": arguments.summary_json}
+    if arguments.command == "simulate":
+        outputs["--output"] = arguments.output
+    refuse_overwriting(outputs, [getattr(arguments, "model", None)])
+    for option, path in outputs.items():
+        if path is not None and not path.resolve().parent.is_dir():
+            raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")
+
+
 def _run_demo(arguments) -> int:
     from workbench.demo import run_demo
+
+    _check_outputs(arguments)
 
     folder = arguments.output
     kept = []
@@ -266,6 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return arguments.run(arguments)
     except (ValueError, TypeError) as error:
+        print(f"workbench {arguments.command}: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as error:
         print(f"workbench {arguments.command}: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as error:

@@ -284,7 +284,6 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
         return None
     x, r = rows.x[moving], residual[moving] - residual[moving].mean()
     span = float(np.ptp(x))
-    speed = float(np.percentile(np.abs(rows.v[moving]), 50))
     shortest = max(2.5 * float(np.percentile(np.abs(rows.v[moving]), 10)) / rows_cutoff(rows), span / 100, 1e-5)
     if span < 2 * shortest:
         return None
@@ -738,23 +737,11 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                      residuals=residuals, notes=notes)
 
 
-def _spread(term: Term, rows: _Rows, is_real: np.ndarray) -> np.ndarray:
-    """A shared term's shape on every row (it was built on the simulation's rows only)."""
-    period = term.shape["period_m"]
-    angle = 2 * np.pi * rows.x / period
-    return np.column_stack([-np.sin(angle), -np.cos(angle)])
-
-
 def _nominal_known(info: dict, data: KinematicData, floor: float) -> np.ndarray:
     model = info["mass"] * data.a + info["viscous"] * data.v
     for name, values in info["effects"]:
         model = model + _known_effect_force(name, values, data, floor)
     return model / info["gain"]
-
-
-def _nominal_lag(info, coefficients, names, data) -> float:
-    mass = info["mass"] if info is not None else float(coefficients[0])
-    return float(coefficients[names.index("lag")] / mass) if mass else 0.0
 
 
 def _paired_residual(real: KinematicData, sim: KinematicData, info: dict, train: np.ndarray) -> np.ndarray | None:

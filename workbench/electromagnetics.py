@@ -1,4 +1,4 @@
-"""Phase inductance, its slope and the phase force law of one LSRM axis (PHYSICS.md §2).
+"""Phase inductance, its slope and the phase force law of one LSRM axis (the physics brief §2, see docs/parameters.md).
 
 Positions in m, currents in A, inductances in H, forces in N. Phase k (0, 1, 2 for a, b, c)
 of an axis with pole pitch p has ``α_k = 2π x / p − 2π k / 3``; 0 m is phase a aligned.

@@ -1,4 +1,4 @@
-"""The paper's experiments as named, parameterised references for both axes (PHYSICS.md §8, §10)."""
+"""The paper's experiments as named, parameterised references for both axes (the physics brief §8, §10, see docs/parameters.md)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

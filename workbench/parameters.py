@@ -1,7 +1,7 @@
 """Physical and control parameters of the X-Y table, in SI, with every default in one place.
 
-Numbers from the seed paper (Table 1) are marked *paper*; the rest are the choices of
-PHYSICS.md §1 and §10, chosen once here and documented in ``docs/parameters.md``.
+Numbers from the seed paper (Table 1) are marked *paper*; the rest are choices (the physics brief §1
+and §10), made once here and documented in ``docs/parameters.md``.
 """
 from __future__ import annotations
 

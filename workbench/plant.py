@@ -1,4 +1,4 @@
-"""The plant of one axis: three phase circuits and the mechanics, integrated by RK4 (PHYSICS.md §2-3).
+"""The plant of one axis: three phase circuits and the mechanics, integrated by RK4 (the physics brief §2-3, see docs/parameters.md).
 
 State (5,): position x (m), velocity v (m/s), phase currents i_a, i_b, i_c (A). Input: the three
 phase voltages (V), held over the step. Each phase has its own asymmetric bridge, so

@@ -1,6 +1,6 @@
 """The two-axis simulation: plant, current loops, position loop, identification and adaptation.
 
-One compiled kernel runs every loop at its own rate (PHYSICS.md §4): per axis, three PI current
+One compiled kernel runs every loop at its own rate (the physics brief §4, see docs/parameters.md): per axis, three PI current
 loops at 10 kHz feeding RK4 steps of the plant, and the 1 kHz position loop with online RLS,
 the eq. 17 convergence test and, under ``controller="adaptive"``, the guarded switch from PID
 start-up to pole placement. :func:`simulate` wraps it and returns a :class:`Recording`.
@@ -55,7 +55,6 @@ CURRENT_SIGNALS = (
 )
 _SLOW_SIGNALS = POSITION_SIGNALS + ADAPTATION_SIGNALS  # the kernel's rows of ``slow``, in this order
 _SLOW = {name: index for index, (name, _) in enumerate(_SLOW_SIGNALS)}
-_FAST = {name: index for index, (name, _) in enumerate(CURRENT_SIGNALS)}
 
 # Controller constant vector (per axis), read by the kernel.
 (CC_KP, CC_KI, CC_KD, CC_DERIVATIVE_FILTER, CC_KVP, CC_KVI, CC_VELOCITY_FILTER, CC_AM1, CC_AM2, CC_RHO,
