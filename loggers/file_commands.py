@@ -145,6 +145,6 @@ def _run_recover(arguments) -> int:
     report = recover(arguments.file, arguments.output)
     state = "no damage found" if not report.problems else "; ".join(report.problems)
     print(f"{arguments.file}: {state}")
-    print(f"kept {report.message_count} messages in {arguments.output}: "
-          + ", ".join(f"{topic} {count}" for topic, count in report.messages.items()))
+    per_topic = ", ".join(f"{topic} {count}" for topic, count in report.messages.items()) or "no topic"
+    print(f"kept {report.message_count} messages in {arguments.output}: {per_topic}")
     return 0

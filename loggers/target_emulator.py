@@ -258,8 +258,8 @@ def register(commands) -> None:
     source = emulate.add_mutually_exclusive_group(required=True)
     source.add_argument("--recording", type=Path, metavar="RUN.mcap", help="send this recording")
     source.add_argument("--simulate", action="store_true", help="send a simulation of --experiment")
-    emulate.add_argument("--experiment", choices=EXPERIMENTS, default="square", help="with --simulate (default: square)")
-    emulate.add_argument("--controller", choices=("pid", "adaptive"), default="adaptive", help="with --simulate (default: adaptive)")
+    emulate.add_argument("--experiment", choices=EXPERIMENTS, help="with --simulate (default: square)")
+    emulate.add_argument("--controller", choices=("pid", "adaptive"), help="with --simulate (default: adaptive)")
     emulate.add_argument("--duration", type=number("--duration", above=0), metavar="S",
                          help="seconds to send; the recording repeats (default: its length)")
     emulate.add_argument("--rate-hz", type=number("--rate-hz", above=0), metavar="HZ",
@@ -290,6 +290,8 @@ def _run_emulate(arguments) -> int:
     from workbench.files import refuse_overwriting
 
     refuse_overwriting({"--report-json": arguments.report_json}, [arguments.recording, arguments.layout])
+    if arguments.recording is not None and (arguments.experiment or arguments.controller):
+        raise InputError("--experiment and --controller go with --simulate; a --recording is sent as it was recorded")
     if arguments.recording is not None:
         from loggers.mcap_reader import read_recording
 
@@ -299,7 +301,8 @@ def _run_emulate(arguments) -> int:
     else:
         from workbench.simulation import SimulationSettings, simulate
 
-        recording = simulate(SimulationSettings(experiment=arguments.experiment, controller=arguments.controller))
+        recording = simulate(SimulationSettings(experiment=arguments.experiment or "square",
+                                                controller=arguments.controller or "adaptive"))
     report = emulate_target(layout, recording, host=host, port=port, duration_s=arguments.duration,
                             rate_hz=arguments.rate_hz, first_seq=arguments.first_seq, drop=arguments.drop,
                             duplicate=arguments.duplicate, reorder=arguments.reorder, garbage=arguments.garbage,
