@@ -41,3 +41,24 @@ def test_position_fit_formula():
     x = np.array([0.0, 1.0, 2.0, 3.0])
     assert position_fit_percent(x, x) == 100.0
     assert position_fit_percent(x, np.full(4, x.mean())) == 0.0
+
+
+def test_a_foreign_axis_model_file_is_a_generic_axis_the_simulator_runs(tmp_path):
+    from workbench.diagnosis import diagnose
+    from workbench.effects import Effect
+    from workbench.generic_axis import GenericAxis, GenericSettings, simulate_generic
+    from workbench.model_file import read_model_file
+    from workbench.recording import Recording
+
+    axis = GenericAxis(mass_kg=3.0, viscous_N_s_per_m=20.0, command_gain=2.0, rate_hz=1000.0, position_noise_m=0.2e-6)
+    run = simulate_generic(axis, GenericSettings(experiment="moves", duration_s=12.0,
+                                                 effects=(Effect("coulomb_friction", {"Fc_N": 4.0}, axis="x"),)))
+    blind = Recording(run.channels, run.events, {})  # a foreign recording: no metadata
+    model_text = diagnose(blind, axis="x").model_toml()
+    model = tmp_path / "model.toml"
+    model.write_text(model_text)
+    parsed = read_model_file(model)
+    assert parsed.generic is not None and parsed.generic.command_gain == 1.0 and parsed.generic.rate_hz == 1000.0
+    assert "coulomb_friction" in [effect.name for effect in parsed.effects]
+    result = _workbench("simulate", "--model", str(model), "--duration", "2", "-o", str(tmp_path / "again.mcap"))
+    assert result.returncode == 0, result.stderr

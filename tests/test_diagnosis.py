@@ -60,10 +60,11 @@ def test_emps_finds_coulomb_and_offset_within_5_percent_and_the_pulses_error_fal
     assert fit["nominal"]["rel_force_error_test"] > 0.15
     assert fit["augmented"]["rel_force_error_test"] <= 0.065
     assert fit["augmented"]["test"] > fit["nominal"]["test"]
-    from workbench.model_file import read_model
-    table, model_effects = read_model(model)
-    assert table.x.moving_mass_kg == pytest.approx(nominal["moving_mass_kg"])
-    assert {e.name for e in model_effects} == {"coulomb_friction", "load_force"}
+    from workbench.model_file import read_model_file
+    parsed = read_model_file(model)  # a foreign axis: a generic axis in the units of the force command
+    assert parsed.generic is not None and parsed.generic.command_gain == 1.0 and parsed.generic.rate_hz == pytest.approx(1000, rel=1e-3)
+    assert parsed.generic.mass_kg == pytest.approx(nominal["moving_mass_kg"])
+    assert {e.name for e in parsed.effects} == {"coulomb_friction", "load_force"}
 
 
 @pytest.fixture(scope="module")

@@ -484,14 +484,20 @@ class Diagnosis:
     model_effects: tuple
     residuals: dict
     notes: tuple = ()
+    generic_rate_hz: float | None = None
 
     def model_toml(self) -> str:
         """The augmented model file (docs/model-file.md): the nominal mass and viscous friction of the axis
-        and every accepted effect (ambiguous terms as chosen, with a comment)."""
+        and every accepted effect (ambiguous terms as chosen, with a comment). A foreign axis (not this
+        table) becomes a generic axis in the units of its force command (``command_gain = 1``) at its rate."""
         lines = ["# augmented model written by workbench diagnose (docs/diagnosis.md)"]
         lines += [f"# {note}" for note in self.notes]
         lines.append(f"[axes.{self.axis}]")
-        for key, value in self.nominal_axis.items():
+        if self.generic_rate_hz is not None:
+            lines += ['kind = "generic"', f"mass_kg = {_toml_number(self.nominal_axis['moving_mass_kg'])}",
+                      f"viscous_N_s_per_m = {_toml_number(self.nominal_axis['viscous_friction_N_s_per_m'])}",
+                      "command_gain = 1.0", f"rate_hz = {_toml_number(self.generic_rate_hz)}"]
+        for key, value in ({} if self.generic_rate_hz is not None else self.nominal_axis).items():
             lines.append(f"{key} = {_toml_number(value)}")
         for effect in self.model_effects:
             lines.append("")
@@ -733,7 +739,10 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     notes = ()
     if nominal_info is None:
         notes = ("mass and viscous friction refitted in the units of the force command (a command gain is folded in)",)
+    foreign = nominal_info is None and "table" not in recording.metadata
+    recorded_rate_hz = 1e9 / float(np.median(np.diff(_find_channel(recording, axis, "recording").t_ns)))
     return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
+                     generic_rate_hz=recorded_rate_hz if foreign else None,
                      residuals=residuals, notes=notes)
 
 
