@@ -740,9 +740,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if nominal_info is None:
         notes = ("mass and viscous friction refitted in the units of the force command (a command gain is folded in)",)
     foreign = nominal_info is None and "table" not in recording.metadata
-    recorded_rate_hz = 1e9 / float(np.median(np.diff(_find_channel(recording, axis, "recording").t_ns)))
     return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
-                     generic_rate_hz=recorded_rate_hz if foreign else None,
+                     generic_rate_hz=1.0 / real.period_s if foreign else None,
                      residuals=residuals, notes=notes)
 
 
