@@ -13,46 +13,33 @@ from workbench.errors import InputError
 
 __all__ = ["closed_loop_fit", "position_fit_percent"]
 
-_RUN_KEYS = ("experiment", "controller", "duration_s", "seed", "position_noise_m", "quantize", "substeps",
-             "effects", "table", "controllers")
-
-
 def position_fit_percent(measured: np.ndarray, simulated: np.ndarray) -> float:
     """100·(1 − ‖x − x̂‖/‖x − mean x‖); NaN when x does not vary."""
     spread = np.linalg.norm(measured - np.mean(measured))
     return float(100.0 * (1.0 - np.linalg.norm(measured - simulated) / spread)) if spread > 0 else float("nan")
 
 
-def _resimulate(metadata: dict, effects: tuple):
-    """The run of ``metadata`` simulated again with ``effects``."""
-    from replay.redesign import _rebuild
-    from workbench.parameters import ControllerSettings, TableParameters
-    from workbench.simulation import SimulationSettings, simulate
-
-    settings = SimulationSettings(experiment=metadata["experiment"], controller=metadata["controller"],
-                                    duration_s=float(metadata["duration_s"]), effects=effects,
-                                    seed=int(metadata["seed"]), position_noise_m=float(metadata["position_noise_m"]),
-                                    quantize=bool(metadata["quantize"]), substeps=int(metadata["substeps"]))
-    return simulate(settings, table=_rebuild(TableParameters, metadata["table"]),
-                    controllers=_rebuild(ControllerSettings, metadata["controllers"]))
-
-
 def closed_loop_fit(report: dict, recording, sim=None, *, axis: str, train_fraction: float) -> dict:
     """``{"nominal_position_fit_pct", "augmented_position_fit_pct", "test_from_s"}``, or ``{"skipped": why}``."""
+    import dataclasses
+
     from workbench.effects import Effect
+    from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
 
     source = sim if sim is not None else recording
-    missing = [key for key in _RUN_KEYS if key not in source.metadata]
+    missing = [key for key in RUN_METADATA_KEYS if key not in source.metadata]
     if missing:
         return {"skipped": f"not a recording of this table the simulator can rebuild (its run metadata lacks "
                            f"{', '.join(missing[:3])}{'…' if len(missing) > 3 else ''})"}
-    metadata = source.metadata
     try:
-        base = tuple(Effect(e["name"], dict(e["parameters"]), axis=e["axis"]) for e in metadata["effects"]) \
-            if sim is not None else ()
+        settings, table, controllers = run_from_metadata(source.metadata)
+        base = settings.effects if sim is not None else ()  # the simulation's own model, or none
         found = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis) for e in report["effects"])
-        nominal = sim if sim is not None else _resimulate(metadata, base)
-        augmented = _resimulate(metadata, base + found)
+
+        def rerun(effects):
+            return simulate(dataclasses.replace(settings, effects=effects), table=table, controllers=controllers)
+        nominal = sim if sim is not None else rerun(base)
+        augmented = rerun(base + found)
     except (InputError, KeyError, TypeError, ValueError) as error:
         return {"skipped": f"the run could not be rebuilt ({error})"}
     measured = recording.signal(f"{axis}/pos")

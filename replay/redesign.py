@@ -474,23 +474,6 @@ def axis_metrics(metadata: dict, axis: str, t_ns: np.ndarray, reference_m: np.nd
 
 
 # re-simulation on the simulated table -------------------------------------------------------------------------
-_SIMULATION_KEYS = ("experiment", "controller", "duration_s", "seed", "position_noise_m", "quantize", "substeps",
-                    "effects", "table", "controllers")
-
-
-def _rebuild(cls, value: dict):
-    """A frozen dataclass from its ``asdict`` form, nested dataclass fields included."""
-    defaults = cls()
-    arguments = {}
-    for f in dataclasses.fields(cls):
-        if f.name not in value:
-            continue
-        current = getattr(defaults, f.name)
-        item = value[f.name]
-        arguments[f.name] = type(current)(**item) if dataclasses.is_dataclass(current) else item
-    return cls(**arguments)
-
-
 def simulation_inputs(metadata: dict, axis: str, settings: DesignSettings) -> tuple:
     """``(SimulationSettings, TableParameters, ControllerSettings)`` that rerun the recorded simulation with
     ``settings``' Am and integral action on ``axis`` under the adaptive controller.
@@ -498,11 +481,9 @@ def simulation_inputs(metadata: dict, axis: str, settings: DesignSettings) -> tu
     Raises InputError naming the metadata the recording lacks (it is not a simulation of this workbench),
     or why the run cannot be rerun adaptively.
     """
-    from workbench.effects import Effect
-    from workbench.parameters import ControllerSettings, TableParameters
-    from workbench.simulation import SimulationSettings
+    from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata
 
-    missing = [key for key in _SIMULATION_KEYS if key not in metadata]
+    missing = [key for key in RUN_METADATA_KEYS if key not in metadata]
     if missing:
         raise InputError(f"re-simulating the table needs the run metadata of a simulation; the recording lacks "
                          f"{', '.join(missing)}")
@@ -510,16 +491,11 @@ def simulation_inputs(metadata: dict, axis: str, settings: DesignSettings) -> tu
         raise InputError("re-simulating the table: the speed-step experiment runs under the PI speed loop, "
                          "not the position controller a redesign changes")
     try:
-        effects = tuple(Effect(e["name"], dict(e["parameters"]), axis=e["axis"]) for e in metadata["effects"])
-        table = _rebuild(TableParameters, metadata["table"])
-        controllers = _rebuild(ControllerSettings, metadata["controllers"])
+        simulation, table, controllers = run_from_metadata(metadata)
         adaptive = dataclasses.replace(controllers.adaptive(axis), am1=settings.am1, am2=settings.am2,
                                        integral_action=settings.integral)
         controllers = dataclasses.replace(controllers, **{f"adaptive_{axis}": adaptive})
-        simulation = SimulationSettings(experiment=metadata["experiment"], controller="adaptive",
-                                        duration_s=float(metadata["duration_s"]), effects=effects,
-                                        seed=int(metadata["seed"]), position_noise_m=float(metadata["position_noise_m"]),
-                                        quantize=bool(metadata["quantize"]), substeps=int(metadata["substeps"]))
+        simulation = dataclasses.replace(simulation, controller="adaptive")
     except (TypeError, KeyError, ValueError) as error:
         raise InputError(f"re-simulating the table: the recording's run metadata cannot be rebuilt ({error})") from None
     return simulation, table, controllers

@@ -8,6 +8,7 @@ start-up to pole placement. :func:`simulate` wraps it and returns a :class:`Reco
 from __future__ import annotations
 
 import math
+import dataclasses
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -24,7 +25,7 @@ from workbench.electromagnetics import phase_a_sin_cos
 from workbench.plant import PC_PITCH, PLANT_CONSTANT_COUNT, constant_tuple, plant_step
 from workbench.recording import Channel, Event, Recording
 
-__all__ = ["SimulationSettings", "simulate", "POSITION_SIGNALS", "ADAPTATION_SIGNALS", "CURRENT_SIGNALS", "MODE_NAMES"]
+__all__ = ["SimulationSettings", "simulate", "run_from_metadata", "RUN_METADATA_KEYS", "POSITION_SIGNALS", "ADAPTATION_SIGNALS", "CURRENT_SIGNALS", "MODE_NAMES"]
 
 AXES = ("x", "y")
 MODE_NAMES = {0: "pid", 1: "adaptive", 2: "speed"}
@@ -508,6 +509,38 @@ def _recording(settings, table, controllers, reference, slow, fast, period, tick
     }
     events.sort(key=lambda event: event.t_ns)
     return Recording(channels=channels, events=tuple(events), metadata=metadata)
+
+
+#: the ``run`` metadata keys from which :func:`run_from_metadata` rebuilds a simulated run
+RUN_METADATA_KEYS = ("experiment", "controller", "duration_s", "seed", "position_noise_m", "quantize", "substeps",
+                     "effects", "table", "controllers")
+
+
+def _from_asdict(cls, value: dict):
+    """A frozen dataclass from its ``asdict`` form, nested dataclass fields included."""
+    defaults = cls()
+    arguments = {}
+    for f in dataclasses.fields(cls):
+        if f.name in value:
+            current = getattr(defaults, f.name)
+            item = value[f.name]
+            arguments[f.name] = type(current)(**item) if dataclasses.is_dataclass(current) else item
+    return cls(**arguments)
+
+
+def run_from_metadata(metadata: dict) -> tuple:
+    """``(SimulationSettings, TableParameters, ControllerSettings)`` of the run a recording's metadata
+    describes, the inverse of what :func:`simulate` records (the reference's shape is the default one).
+
+    Raises KeyError, TypeError or ValueError when the metadata is not a simulation's.
+    """
+    effects = tuple(Effect(e["name"], dict(e["parameters"]), axis=e["axis"]) for e in metadata["effects"])
+    settings = SimulationSettings(experiment=metadata["experiment"], controller=metadata["controller"],
+                                  duration_s=float(metadata["duration_s"]), effects=effects, seed=int(metadata["seed"]),
+                                  position_noise_m=float(metadata["position_noise_m"]),
+                                  quantize=bool(metadata["quantize"]), substeps=int(metadata["substeps"]))
+    return (settings, _from_asdict(TableParameters, metadata["table"]),
+            _from_asdict(ControllerSettings, metadata["controllers"]))
 
 
 def _events(axis: str, time_ns: np.ndarray, signals: np.ndarray) -> list:
