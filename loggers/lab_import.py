@@ -421,11 +421,10 @@ def import_lab_export(source: Path, map_path: Path) -> ImportResult:
 def _run_import(arguments) -> int:
     from loggers.mcap_writer import write_recording
 
+    from workbench.files import check_outputs
+
     output = Path(arguments.output)
-    if not output.parent.resolve().is_dir():
-        raise InputError(f"-o: folder {str(output.parent)!r} does not exist")
-    if output.exists() and Path(arguments.source).exists() and output.resolve() == Path(arguments.source).resolve():
-        raise InputError("-o: the output would overwrite the source file")
+    check_outputs({"-o": output}, [arguments.source, arguments.map])
     result = import_lab_export(Path(arguments.source), Path(arguments.map))
     write_recording(result.recording, output, attachments=result.attachments)
     metadata = result.recording.metadata

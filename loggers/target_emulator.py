@@ -285,11 +285,9 @@ def _run_emulate(arguments) -> int:
     layout = read_layout(arguments.layout)
     if arguments.drop + arguments.duplicate + arguments.reorder >= 1.0:
         raise InputError("--drop, --duplicate and --reorder must add up to less than 1")
-    if arguments.report_json is not None and not arguments.report_json.resolve().parent.is_dir():
-        raise InputError(f"--report-json: folder {str(arguments.report_json.resolve().parent)!r} does not exist")
-    from workbench.files import refuse_overwriting
+    from workbench.files import check_outputs
 
-    refuse_overwriting({"--report-json": arguments.report_json}, [arguments.recording, arguments.layout])
+    check_outputs({"--report-json": arguments.report_json}, [arguments.recording, arguments.layout])
     if arguments.recording is not None and (arguments.experiment or arguments.controller):
         raise InputError("--experiment and --controller go with --simulate; a --recording is sent as it was recorded")
     if arguments.recording is not None:

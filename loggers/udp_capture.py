@@ -28,6 +28,7 @@ import numpy as np
 from loggers.frame_layout import unwrap_counter
 from workbench.arguments import number as number_argument
 from workbench.errors import InputError
+from workbench.files import check_outputs
 
 __all__ = ["CaptureSettings", "CaptureCounts", "capture_udp", "register", "parse_address"]
 
@@ -513,10 +514,7 @@ def capture_udp(settings: CaptureSettings, *, log=None, wrap_writer=None) -> Cap
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     layout = settings.layout
     output = Path(settings.output)
-    if output.is_dir():
-        raise InputError(f"-o: {str(output)!r} is a folder; give the MCAP file to write")
-    if not output.resolve().parent.is_dir():
-        raise InputError(f"-o: folder {str(output.resolve().parent)!r} does not exist")
+    check_outputs({"-o": output})
     sock, granted, forced = open_socket(settings.host, settings.port, settings.socket_buffer_bytes)
     stop = threading.Event()
     previous_handlers = {}

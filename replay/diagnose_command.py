@@ -58,13 +58,10 @@ def _run(arguments) -> int:
     from workbench.diagnosis import diagnose
     from workbench.files import replace_atomically
 
-    from workbench.files import refuse_overwriting
+    from workbench.files import check_outputs
 
-    refuse_overwriting({"--json": arguments.json, "--model-out": arguments.model_out, "--report": arguments.report},
-                       [arguments.file, arguments.sim, arguments.validate])
-    for path, option in ((arguments.json, "--json"), (arguments.model_out, "--model-out"), (arguments.report, "--report")):
-        if path is not None and not path.resolve().parent.is_dir():
-            raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")
+    check_outputs({"--json": arguments.json, "--model-out": arguments.model_out, "--report": arguments.report},
+                  [arguments.file, arguments.sim, arguments.validate])
     recording = _read(arguments.file, "REAL.mcap")
     sim = _read(arguments.sim, "--sim") if arguments.sim is not None else None
     validate = _read(arguments.validate, "--validate") if arguments.validate is not None else None

@@ -50,16 +50,6 @@ def register(commands) -> None:
     parser.set_defaults(run=_run)
 
 
-def _check_output(option: str, path: Path, source: Path) -> None:
-    folder = path.resolve().parent
-    if not folder.is_dir():
-        raise InputError(f"{option}: folder {str(folder)!r} does not exist")
-    if path.resolve() == source.resolve():
-        raise InputError(f"{option}: {str(path)!r} is the input recording; accepted: another file name")
-    if path.is_dir():
-        raise InputError(f"{option}: {str(path)!r} is a folder; accepted: a file name")
-
-
 def _required_channel(recording, axis: str):
     keys = [f"{axis}/{name}" for name in REQUIRED]
     channel = next((c for c in recording.channels.values() if all(k in c.signals for k in keys)), None)
@@ -335,11 +325,9 @@ def _print_report(report: dict) -> None:
 
 
 def _run(arguments) -> int:
-    _check_output("--json", arguments.json, arguments.file)
-    if arguments.output is not None:
-        _check_output("-o", arguments.output, arguments.file)
-        if arguments.output.resolve() == arguments.json.resolve():
-            raise InputError("-o and --json name the same file; accepted: two different files")
+    from workbench.files import check_outputs
+
+    check_outputs({"--json": arguments.json, "-o": arguments.output}, [arguments.file])
     report, table_recording = redesign_report(arguments)
     report = _clean(report)
     text = json.dumps(report, indent=2, allow_nan=False) + "\n"

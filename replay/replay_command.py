@@ -139,26 +139,12 @@ def trajectory_table(runs: list, data):
     return pd.concat(frames, ignore_index=True)[list(TRAJECTORY_COLUMNS)]
 
 
-def _check_output(path: Path, option: str, source: Path) -> None:
-    resolved = path.resolve()
-    if not resolved.parent.is_dir():
-        raise InputError(f"{option}: folder {str(resolved.parent)!r} does not exist")
-    if resolved.is_dir():
-        raise InputError(f"{option}: {str(path)!r} is a folder, not a file")
-    if resolved == source.resolve():
-        raise InputError(f"{option} must be a new file, not the recording")
-
-
 def _run_replay(arguments) -> int:
     from loggers.mcap_reader import read_recording
 
-    outputs = [(arguments.json, "--json")]
-    if arguments.trajectories is not None:
-        outputs.append((arguments.trajectories, "--trajectories"))
-        if arguments.trajectories.resolve() == arguments.json.resolve():
-            raise InputError("--trajectories and --json must be different files")
-    for path, option in outputs:
-        _check_output(path, option, arguments.file)
+    from workbench.files import check_outputs
+
+    check_outputs({"--json": arguments.json, "--trajectories": arguments.trajectories}, [arguments.file])
     from replay.identifiers import parse_spec
     for text in arguments.identifier:
         parse_spec(text)  # a bad SPEC is named before the file is read

@@ -41,13 +41,14 @@ def register(commands) -> None:
     sweep.set_defaults(run=_run_sweep)
 
 
-def _check_output(path: Path | None) -> None:
+def _check_output(path: Path | None, recordings: list) -> None:
     if path is None:
         return
     if path.suffix.lower() not in OUTPUT_FORMATS:
         raise InputError(f"--output {str(path)!r}: the file must end in {' or '.join(OUTPUT_FORMATS)}")
-    if not path.resolve().parent.is_dir():
-        raise InputError(f"--output: folder {str(path.resolve().parent)!r} does not exist")
+    from workbench.files import check_outputs
+
+    check_outputs({"--output": path}, recordings)
 
 
 def _write_table(table, path: Path) -> None:
@@ -109,7 +110,7 @@ def _run_sweep(arguments) -> int:
         raise InputError(f"--top must be >= 1, got {arguments.top}")
     if arguments.workers is not None and arguments.workers < 1:
         raise InputError(f"--workers must be >= 1, got {arguments.workers}")
-    _check_output(arguments.output)
+    _check_output(arguments.output, arguments.runs)
     datas = load_sweep_data(arguments.runs, arguments.axis and list(dict.fromkeys(arguments.axis)))
     table = sweep(datas, axes, workers=arguments.workers, scheduler=arguments.scheduler,
                   progress=not arguments.no_progress)

@@ -277,9 +277,9 @@ def _run_report(arguments) -> int:
     from loggers.mcap_reader import read_recording
     from views.view_command import run_labels
 
-    from workbench.files import refuse_overwriting
+    from workbench.files import check_outputs
 
-    refuse_overwriting({"-o": arguments.output}, arguments.files)
+    check_outputs({"-o": arguments.output}, arguments.files)
     runs = [(label, read_recording(path)) for label, path in zip(run_labels(arguments.files), arguments.files)]
     path = write_report(runs, arguments.output)
     print(f"wrote {path}; open it in a browser (it needs no network)")

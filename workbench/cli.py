@@ -220,15 +220,12 @@ def _run_simulate(arguments) -> int:
 
 def _check_outputs(arguments) -> None:
     """Refuse, before any work, output paths whose folder is missing, that are folders, or that are inputs."""
-    from workbench.files import refuse_overwriting
+    from workbench.files import check_outputs
 
     outputs = {"--summary-json": arguments.summary_json}
     if arguments.command == "simulate":
         outputs["--output"] = arguments.output
-    refuse_overwriting(outputs, [getattr(arguments, "model", None)])
-    for option, path in outputs.items():
-        if path is not None and not path.resolve().parent.is_dir():
-            raise InputError(f"{option}: folder {str(path.resolve().parent)!r} does not exist")
+    check_outputs(outputs, [getattr(arguments, "model", None)])
 
 
 def _run_demo(arguments) -> int:

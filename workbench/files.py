@@ -7,7 +7,7 @@ from pathlib import Path
 
 from workbench.errors import InputError
 
-__all__ = ["replace_atomically", "refuse_overwriting"]
+__all__ = ["replace_atomically", "check_outputs"]
 
 
 def _umask() -> int:
@@ -41,14 +41,25 @@ def replace_atomically(path, write, *, option: str = "output") -> Path:
     return path
 
 
-def refuse_overwriting(outputs: dict, inputs) -> None:
-    """Raise :class:`InputError` when an output (option -> path or None) is one of the ``inputs``
-    (paths or None) or a folder: a command never writes over what it reads."""
+def check_outputs(outputs: dict, inputs=()) -> None:
+    """Check, before any work, every output (option -> path, or None when not asked for).
+
+    Raises :class:`InputError` when an output's folder is missing, when it is a folder, when it is one
+    of the ``inputs`` (paths or None: a command never writes over what it reads), or when two outputs
+    name the same file.
+    """
     read = {Path(p).resolve() for p in inputs if p is not None}
+    written = {}
     for option, path in outputs.items():
         if path is None:
             continue
-        if Path(path).resolve() in read:
+        resolved = Path(path).resolve()
+        if not resolved.parent.is_dir():
+            raise InputError(f"{option}: folder {str(resolved.parent)!r} does not exist")
+        if resolved in read:
             raise InputError(f"{option}: {str(path)!r} is one of the input files; give a new file name")
-        if Path(path).is_dir():
+        if resolved.is_dir():
             raise InputError(f"{option}: {str(path)!r} is a folder; give a file name")
+        if resolved in written:
+            raise InputError(f"{option} and {written[resolved]} name the same file; give two different files")
+        written[resolved] = option
