@@ -4,12 +4,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 from workbench.arguments import number
 from workbench.errors import InputError
+from workbench.files import check_outputs, replace_atomically
 
 __all__ = ["register", "redesign_report", "AT_CHOICES"]
 
@@ -274,17 +273,6 @@ def _clean(value):
     return value
 
 
-def _write_text_atomically(path: Path, text: str) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def _format(value, digits: int = 4) -> str:
     return "-" if value is None else f"{value:.{digits}g}"
 
@@ -325,7 +313,6 @@ def _print_report(report: dict) -> None:
 
 
 def _run(arguments) -> int:
-    from workbench.files import check_outputs
 
     check_outputs({"--json": arguments.json, "-o": arguments.output}, [arguments.file])
     report, table_recording = redesign_report(arguments)
@@ -339,7 +326,7 @@ def _run(arguments) -> int:
         written = write_run(table_recording, _clean(summarize(table_recording)), arguments.output,
                             command=["workbench", *getattr(arguments, "argv", [])])
     try:
-        _write_text_atomically(arguments.json, text)
+        replace_atomically(arguments.json, lambda temporary: temporary.write_text(text), option="--json")
     except BaseException:
         if written is not None:
             Path(written).unlink(missing_ok=True)

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from workbench.arguments import number
 from workbench.errors import InputError
+from workbench.files import check_outputs, replace_all_atomically
 
 __all__ = ["register", "replay_report", "trajectory_table", "DEFAULT_TRAIN_FRACTION"]
 
@@ -142,7 +141,6 @@ def trajectory_table(runs: list, data):
 def _run_replay(arguments) -> int:
     from loggers.mcap_reader import read_recording
 
-    from workbench.files import check_outputs
 
     check_outputs({"--json": arguments.json, "--trajectories": arguments.trajectories}, [arguments.file])
     from replay.identifiers import parse_spec
@@ -154,32 +152,9 @@ def _run_replay(arguments) -> int:
     texts = [(arguments.json, json.dumps(report, indent=2, allow_nan=False) + "\n")]
     if arguments.trajectories is not None:
         texts.append((arguments.trajectories, trajectory_table(runs, data).to_csv(index=False)))
-    _write_all_atomically(texts)
+    replace_all_atomically([(path, lambda temporary, text=text: temporary.write_text(text)) for path, text in texts])
     print(_table(report))
     return 0
-
-
-def _write_all_atomically(texts: list) -> None:
-    """Write each ``(path, text)`` to a temporary file beside it, and rename them only once all are written."""
-    temporaries = []
-    try:
-        for path, text in texts:
-            handle, temporary = tempfile.mkstemp(dir=path.resolve().parent, prefix=f".{path.name}.", suffix=".tmp")
-            temporaries.append(Path(temporary))
-            with os.fdopen(handle, "w", newline="") as stream:
-                stream.write(text)
-            os.chmod(temporary, 0o666 & ~_umask())
-        for (path, _), temporary in zip(texts, temporaries):
-            os.replace(temporary, path)
-    finally:
-        for temporary in temporaries:
-            temporary.unlink(missing_ok=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _format(value, spec: str, missing: str = "-") -> str:

@@ -1,11 +1,10 @@
 """``workbench sweep``: run the RLS and the guarded design over many recordings and grid settings."""
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 from workbench.errors import InputError
+from workbench.files import check_outputs, replace_atomically
 
 __all__ = ["register", "OUTPUT_FORMATS"]
 
@@ -46,25 +45,17 @@ def _check_output(path: Path | None, recordings: list) -> None:
         return
     if path.suffix.lower() not in OUTPUT_FORMATS:
         raise InputError(f"--output {str(path)!r}: the file must end in {' or '.join(OUTPUT_FORMATS)}")
-    from workbench.files import check_outputs
-
     check_outputs({"--output": path}, recordings)
 
 
 def _write_table(table, path: Path) -> None:
-    """Write ``table`` to a temporary file beside ``path``, then rename it into place."""
-    path = path.resolve()
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
+    """Write ``table`` as CSV or Parquet (by ``path``'s suffix) through a temporary file."""
+    def write(temporary: Path) -> None:
         if path.suffix.lower() == ".csv":
             table.to_csv(temporary, index=False)
         else:
             table.to_parquet(temporary, index=False, engine="pyarrow")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    replace_atomically(path, write, option="--output")
 
 
 def load_sweep_data(paths, axes) -> list:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from workbench.errors import InputError
 
-__all__ = ["replace_atomically", "check_outputs"]
+__all__ = ["replace_atomically", "replace_all_atomically", "check_outputs"]
 
 
 def _umask() -> int:
@@ -23,22 +23,32 @@ def replace_atomically(path, write, *, option: str = "output") -> Path:
     new file would; on any failure it is removed. A missing folder raises :class:`InputError` naming
     ``option``.
     """
-    path = Path(path)
-    folder = path.resolve().parent
-    if not folder.is_dir():
-        raise InputError(f"{option}: folder {str(folder)!r} does not exist")
-    if path.is_dir():
-        raise InputError(f"{option}: {str(path)!r} is a folder; give a file name")
-    handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
+    replace_all_atomically([(path, write)], option=option)
+    return Path(path)
+
+
+def replace_all_atomically(writes, *, option: str = "output") -> None:
+    """:func:`replace_atomically` for several files ``[(path, write), ...]``: every file is written to
+    its temporary name first, and only then are they all renamed, so a failure leaves none of them."""
+    temporaries = []
     try:
-        write(Path(temporary))
-        os.chmod(temporary, 0o666 & ~_umask())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
+        for path, write in writes:
+            path = Path(path)
+            folder = path.resolve().parent
+            if not folder.is_dir():
+                raise InputError(f"{option}: folder {str(folder)!r} does not exist")
+            if path.is_dir():
+                raise InputError(f"{option}: {str(path)!r} is a folder; give a file name")
+            handle, temporary = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
+            os.close(handle)
+            temporaries.append(Path(temporary))
+            write(temporaries[-1])
+            os.chmod(temporary, 0o666 & ~_umask())
+        for (path, _), temporary in zip(writes, temporaries):
+            os.replace(temporary, path)
+    finally:
+        for temporary in temporaries:
+            temporary.unlink(missing_ok=True)
 
 
 def check_outputs(outputs: dict, inputs=()) -> None:
