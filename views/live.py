@@ -5,7 +5,6 @@ the message says where.
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -14,21 +13,14 @@ import numpy as np
 from views.rerun_view import (MM_PER_M, RUN_COLORS, entity_root, live_blueprint, log_runs, open_stream, send_series,
                               view_layout)
 
-__all__ = ["LiveViewer", "ViewingWriter", "has_display", "show_recording", "start_stream"]
+__all__ = ["LiveViewer", "ViewingWriter", "show_recording", "start_stream"]
 
 CURRENTS = ("i_ref_a", "i_ref_b", "i_ref_c", "i_a", "i_b", "i_c")
 
 
-def has_display() -> bool:
-    """Can a native viewer window open here?"""
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
-
-
 def start_stream(blueprint, fallback: Path, log):
-    """A stream to a new viewer window, or to ``fallback`` (.rrd) when there is no display."""
-    if not has_display():
-        log(f"view: no display (DISPLAY/WAYLAND_DISPLAY unset); writing {fallback} instead (open it with: rerun {fallback})")
-    return open_stream(blueprint, spawn=has_display(), fallback=fallback, log=lambda text: log(f"view: {text}"))
+    """A stream to a new viewer window, or to ``fallback`` (.rrd) without one; messages start ``view:``."""
+    return open_stream(blueprint, fallback=fallback, log=lambda text: log(f"view: {text}"))
 
 
 def show_recording(label: str, recording, *, fallback: Path, log=None) -> None:

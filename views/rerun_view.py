@@ -9,13 +9,15 @@ text panel with its metadata and summary. Every run is overlaid in the same time
 """
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from views.panels import PARAMETERS, RunPanels
 
-__all__ = ["ViewLayout", "log_runs", "view_layout", "live_blueprint", "save_rrd", "open_stream", "serve_web",
+__all__ = ["ViewLayout", "log_runs", "view_layout", "live_blueprint", "save_rrd", "has_display", "open_stream", "serve_web",
            "send_series", "entity_root", "TIMELINE", "PANEL_NAMES", "RUN_COLORS", "APPLICATION_ID"]
 
 APPLICATION_ID = "lsrm-motion-workbench"
@@ -193,13 +195,20 @@ def live_blueprint(axes):
     return rrb.Blueprint(rrb.Horizontal(*columns), collapse_panels=True)
 
 
-def open_stream(blueprint, *, spawn: bool, fallback, log):
-    """A recording stream to a spawned viewer (``spawn``), or to the .rrd file ``fallback`` when there
-    is no viewer to spawn or it does not start (``log`` says so and where)."""
+def has_display() -> bool:
+    """Can a native viewer window open here?"""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")) or sys.platform in ("darwin", "win32")
+
+
+def open_stream(blueprint, *, fallback, log):
+    """A recording stream to a spawned viewer, or to the .rrd file ``fallback`` when there is no display
+    or the viewer does not start (``log`` says so and where)."""
     import rerun as rr
 
     stream = rr.RecordingStream(APPLICATION_ID)
-    if spawn:
+    if not has_display():
+        log(f"no display (DISPLAY/WAYLAND_DISPLAY unset); writing {fallback} instead (open it with: rerun {fallback})")
+    else:
         try:
             stream.spawn(default_blueprint=blueprint)
             return stream
@@ -249,15 +258,10 @@ def show_residuals(residuals: dict, axis: str, *, fallback, log) -> None:
     views = [rrb.TimeSeriesView(name=f"{axis.upper()} force residual, {name} (N)", contents=[f"/diagnosis/{name}/**"])
              for name in names]
     blueprint = rrb.Blueprint(rrb.Vertical(*views), collapse_panels=True)
-    import os
-
-    stream = open_stream(blueprint, spawn=bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")),
-                         fallback=fallback, log=log)
+    stream = open_stream(blueprint, fallback=fallback, log=log)
     for index, name in enumerate(names):
         t_s, residual = residuals[name]
         t_ns = np.round(np.asarray(t_s) * 1e9).astype(np.int64)
         send_series(stream, f"diagnosis/{name}/residual", t_ns, [np.asarray(residual)], [f"{name} residual"],
                     [RUN_COLORS[index % len(RUN_COLORS)]])
     stream.flush()
-    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        log(f"residual view written to {fallback} (open it with: rerun {fallback})")
