@@ -1,11 +1,10 @@
 """``workbench diagnose``: where a recording departs from its model and which catalogued physics explains it (docs/diagnosis.md)."""
 from __future__ import annotations
 
-import argparse
 import json
-import math
 from pathlib import Path
 
+from workbench.arguments import number
 from workbench.errors import InputError
 
 __all__ = ["register"]
@@ -24,7 +23,7 @@ def register(commands) -> None:
     diagnose.add_argument("--sim", type=Path, metavar="SIM.mcap", help="simulation of the same experiment (its model is the nominal)")
     diagnose.add_argument("--axis", default="x", help="axis to diagnose (default x)")
     split = diagnose.add_mutually_exclusive_group()
-    split.add_argument("--train-fraction", type=_fraction, default=0.6, metavar="F",
+    split.add_argument("--train-fraction", type=number("--train-fraction", at_least=0.1, at_most=0.95), default=0.6, metavar="F",
                        help="leading fraction fitted on; the rest is held out (default 0.6)")
     split.add_argument("--validate", type=Path, metavar="OTHER.mcap", help="another recording held out as a whole")
     diagnose.add_argument("--json", type=Path, required=True, metavar="OUT.json", help="write the report as JSON")
@@ -34,16 +33,6 @@ def register(commands) -> None:
     diagnose.add_argument("--view", action="store_true",
                           help="show the force residuals before and after in rerun (an .rrd beside OUT.json without a display)")
     diagnose.set_defaults(run=_run)
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--train-fraction must be a number in [0.1, 0.95], got {text!r}") from None
-    if not (math.isfinite(value) and 0.1 <= value <= 0.95):
-        raise argparse.ArgumentTypeError(f"--train-fraction must be in [0.1, 0.95], got {text!r}")
-    return value
 
 
 def _read(path: Path, option: str):
