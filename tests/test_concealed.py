@@ -45,22 +45,39 @@ def test_a_case_is_the_same_for_the_same_seed():
 
 @pytest.mark.parametrize("effect", GENERIC_EFFECTS)
 def test_the_effect_is_hidden_in_position_but_seen_in_the_force_command(effect):
-    """Re-simulated independently from the case's model file: with and without the effect, same seed."""
+    """Re-simulated independently from the case's model file: with and without the effect, same seed,
+    without quantisation (the position); the share from the simulator's own record of the effect's force."""
     spec = _spec(effect)
     case = build_case(spec)
     model = read_model_file_text(case.model_toml)
     settings = GenericSettings(experiment=model.experiment, duration_s=model.duration_s, axis=model.generic_axis,
                                effects=model.effects, seed=spec.seed, experiment_settings=model.experiment_settings)
-    with_effect = simulate_generic(model.generic, settings)
-    without = simulate_generic(model.generic, dataclasses.replace(settings, effects=()))
     a = case.axis
+    with_effect = simulate_generic(model.generic, settings)
     np.testing.assert_array_equal(with_effect.signal(f"{a}/force_cmd"), case.recording.signal(f"{a}/force_cmd"))
-    position = _rms(with_effect.signal(f"{a}/pos_true") - without.signal(f"{a}/pos_true"))
+    exact = dataclasses.replace(model.generic, encoder_resolution_m=0.0)
+    position = _rms(simulate_generic(exact, settings).signal(f"{a}/pos_true")
+                    - simulate_generic(exact, dataclasses.replace(settings, effects=())).signal(f"{a}/pos_true"))
+    truth = case.truth[0]
+    assert position == pytest.approx(truth.position_rms_m, rel=1e-9)
+    assert truth.hidden == (position < case.position_noise_m)
+    if effect == "command_delay":  # whole samples, at least one: a shorter delay is the nominal model's
+        samples = truth.parameters["delay_s"] / case.period_s
+        assert samples >= 1 and samples == pytest.approx(round(samples))
+        return
     command = with_effect.signal(f"{a}/force_cmd")
-    share = _rms(command - without.signal(f"{a}/force_cmd")) / _rms(command)
-    assert position < case.position_noise_m, (effect, position, case.position_noise_m)
-    assert share == pytest.approx(case.truth[0].share, rel=1e-9)
-    assert share > 0.01  # seen in the force command (most cases of this level are above 5 %)
+    recorded = with_effect.signal(f"{a}/disturbance") / model.generic.command_gain
+    assert truth.share == pytest.approx(_rms(recorded) / _rms(command), rel=1e-3)
+    assert truth.share > 0.01  # seen in the force command
+
+
+def test_a_share_is_the_effects_own_force():
+    """A load's share is its force over the RMS force command (in command units), not the difference of the
+    commands of runs with and without it, which the quantised encoder makes part."""
+    case = build_case(_spec("load_force", 0))
+    effect = case.truth[0]
+    load = abs(effect.command_units["F_N"])
+    assert effect.share == pytest.approx(load / case.force_cmd_rms, rel=1e-9)
 
 
 def test_table_cases_come_with_their_sim_and_hide_the_effect():
@@ -68,9 +85,13 @@ def test_table_cases_come_with_their_sim_and_hide_the_effect():
     a = case.axis
     assert case.sim_recording is not None and case.sim_recording.metadata["effects"] == []
     assert case.recording.metadata["effects"][0]["name"] == "mass_change"
-    difference = case.recording.signal(f"{a}/pos_true") - case.sim_recording.signal(f"{a}/pos_true")
-    assert _rms(difference) < case.position_noise_m
-    assert case.truth[0].share > 0.05
+    truth = case.truth[0]
+    assert truth.hidden and truth.position_rms_m < case.position_noise_m
+    channel = case.recording.channel(f"{a}/position_loop")
+    acceleration = np.gradient(channel[f"{a}/vel_true"], channel.t_s)
+    share = abs(truth.parameters["dM_kg"]) * _rms(acceleration) / _rms(channel[f"{a}/force_cmd"])
+    assert truth.share == pytest.approx(share, rel=1e-9)
+    assert truth.share > 0.02
 
 
 def test_blind_strips_the_truth():

@@ -2,9 +2,11 @@
 
 Each case is a short run (10–15 s) in which the closed loop absorbs the effect: its size is chosen from
 the nominal run's force command (a target share of the RMS force command), and halved (up to six
-times) until the RMS difference it makes in the true position is below the position noise; the truth
-says whether that was reached (``hidden``). It then shows in the force
-command only. Cases vary the plant (mass, viscous friction, command gain, force lag), the controller
+times) until the RMS difference it makes in the true position (runs without quantisation) is
+below the position noise; the truth says whether that was reached (``hidden``). It then shows in the
+force command only. A ``command_delay`` is a whole number of samples (at least one: a shorter delay
+belongs to the nominal model). A spec is drawn again (plant, experiment; up to :data:`_DRAWS` times)
+when its effects could not be hidden at half their target share or more, and the best draw is kept. Cases vary the plant (mass, viscous friction, command gain, force lag), the controller
 (PID, PID + feed-forward), the rate (500 Hz … 10 kHz), the axis (x, y) and the experiment, mix one to
 three effects, and add physics outside the catalogue (a flexible mode, drifting friction); null cases
 have no catalogue effect (some with the outside physics).
@@ -12,8 +14,10 @@ have no catalogue effect (some with the outside physics).
 ``mass_change`` and ``force_gain`` cannot be told from the nominal plant of a foreign axis, so they are
 run on this table (:func:`workbench.simulation.simulate`) and come with ``sim_recording``, the same run
 (same seed and experiment) without the effect, the ``--sim`` of the diagnosis. Every effect's share is
-measured, not assumed: the RMS difference of the force command between the case and the same run
-without that one effect, over the RMS force command.
+measured, not assumed: the RMS of the effect's own force along the run (in the units of the force
+command; :func:`_direct_forces`; a delay's along the run without noise) over the RMS force command. (The difference of the force command
+between runs with and without the effect is no measure: the quantised encoder makes the two runs' noise
+responses part, and a 0.3 % load then "changes" the command by 70 %.)
 
 :func:`generate_cases` returns :class:`ConcealedCase` values; :func:`blind` strips a recording of its
 truth (true signals, effects, true values) before it is handed to a diagnosis.
@@ -43,6 +47,7 @@ _BLIND_METADATA_DROPPED = ("effects", "true_values", "true_theta", "generic_axis
                            "controllers", "force_limit_N")
 _TARGET_SHARES = (0.04, 0.08, 0.15, 0.3)
 _HIDE_ATTEMPTS = 6
+_DRAWS = 3
 
 
 @dataclass(frozen=True)
@@ -201,8 +206,9 @@ def _rms(values: np.ndarray) -> float:
 
 
 def _effect_for(name: str, share: float, axis: str, nominal: Channel, prefix: str, gain: float, period: float,
-                duration: float, rng) -> Effect:
-    """The effect ``name`` sized for ``share`` of the nominal run's RMS force command (in N: × ``gain``)."""
+                duration: float, rng, force_rate_rms: float = 0.0) -> Effect:
+    """The effect ``name`` sized for ``share`` of the nominal run's RMS force command (in N: × ``gain``);
+    a delay from ``force_rate_rms``, the RMS rate of change of the force command without noise (N/s)."""
     force = _rms(nominal[f"{prefix}/force_cmd"]) * gain
     position = nominal[f"{prefix}/pos_true"]
     velocity = nominal[f"{prefix}/vel_true"]
@@ -229,56 +235,133 @@ def _effect_for(name: str, share: float, axis: str, nominal: Channel, prefix: st
         return Effect(name, {"F_N": float(rng.choice((-1, 1))) * share * force / math.sqrt(1 - fraction),
                              "t_s": fraction * duration}, axis)
     if name == "command_delay":
-        samples = {0.04: 0.5, 0.08: 1.0, 0.15: 2.0, 0.3: 3.0}.get(share, 1.0)
-        return Effect(name, {"delay_s": samples * period}, axis)
+        # F(t − d) − F(t) ≈ −d·dF/dt; whole samples: a shorter delay belongs to the nominal model (the hold's half sample)
+        samples = max(round(share * _rms(nominal[f"{prefix}/force_cmd"]) / max(force_rate_rms, 1e-12) / period), 1)
+        return Effect(name, {"delay_s": float(min(samples, 200)) * period}, axis)
     raise ValueError(f"no concealed form for effect {name!r}")
 
 
-def _scaled(effect: Effect, factor: float) -> Effect:
+def _scaled(effect: Effect, factor: float, period: float) -> Effect:
+    """``effect`` made smaller by ``factor`` (a delay stays a whole number of samples, at least one)."""
     keys = {"coulomb_friction": ("Fc_N",), "stribeck_friction": ("Fc_N", "Fs_N"), "force_ripple": ("amplitude_N",),
             "load_force": ("F_N",), "position_spring": ("k_N_per_m",), "step_disturbance": ("F_N",),
-            "command_delay": ("delay_s",), "mass_change": ("dM_kg",)}
+            "mass_change": ("dM_kg",)}
     parameters = dict(effect.parameters)
     if effect.name == "force_gain":
         parameters["gain"] = 1.0 + (parameters["gain"] - 1.0) * factor
+    elif effect.name == "command_delay":
+        parameters["delay_s"] = max(int(round(parameters["delay_s"] / period) * factor), 1) * period
     else:
         for key in keys[effect.name]:
             parameters[key] *= factor
     return Effect(effect.name, parameters, effect.axis)
 
 
-def _contributions(run, effects: list, axis: str, full: Recording, without_all: Recording) -> list:
-    """(share, position RMS m) of each effect: the full run against the run without that one effect."""
-    channel = full.channel(f"{axis}/position_loop")
+_FRICTION = ("coulomb_friction", "stribeck_friction")
+
+
+def _direct_forces(effects: list, channel: Channel, axis: str, command_gain: float) -> list:
+    """Each effect's own force along the run, in the units of the force command (N / command gain), (N,) each.
+
+    The force effects' forces (the friction from the simulator's recorded disturbance, which holds its stick
+    phases); ``mass_change`` dM·a; ``force_gain`` (gain − 1) times the drive force; ``command_delay`` the
+    drive force it shifts, F(t − delay) − F(t) (zero-order hold on the recording's grid).
+    """
+    t = channel.t_s - channel.t_s[0]
+    x, v = channel[f"{axis}/pos_true"], channel[f"{axis}/vel_true"]
     command = channel[f"{axis}/force_cmd"]
-    reference_rms = max(_rms(command), 1e-12)
-    results = []
+    forces = []
+    for effect in effects:
+        p = effect.parameters
+        if effect.name == "force_ripple":
+            force = p["amplitude_N"] * np.sin(2 * np.pi * x / p["period_m"] + p["phase_rad"])
+        elif effect.name == "load_force":
+            force = np.full_like(x, p["F_N"])
+        elif effect.name == "position_spring":
+            force = -p["k_N_per_m"] * (x - p["x0_m"])
+        elif effect.name == "step_disturbance":
+            force = p["F_N"] * (t >= p["t_s"])
+        elif effect.name == "mass_change":
+            force = -p["dM_kg"] * np.gradient(v, t)
+        elif effect.name == "force_gain":
+            force = (p["gain"] - 1.0) * command_gain * command
+        elif effect.name == "command_delay":
+            period = float(np.median(np.diff(t)))
+            source = np.clip(np.floor((t - p["delay_s"]) / period + 1e-9).astype(int), 0, t.size - 1)
+            force = command_gain * (command[source] - command)
+        elif effect.name in _FRICTION:
+            force = None  # below: what the disturbance holds besides the other force effects
+        else:
+            raise ValueError(f"no direct force for effect {effect.name!r}")
+        forces.append(force)
+    frictions = [i for i, e in enumerate(effects) if e.name in _FRICTION]
+    if frictions:
+        others = sum((forces[i] for i, e in enumerate(effects)
+                      if e.name in ("force_ripple", "load_force", "position_spring", "step_disturbance")),
+                     np.zeros_like(x))
+        friction = channel[f"{axis}/disturbance"] - others
+        levels = []
+        for i in frictions:  # two frictions share the recorded friction in proportion to their sliding levels
+            p = effects[i].parameters
+            level = np.full_like(v, p["Fc_N"])
+            if effects[i].name == "stribeck_friction":
+                level = p["Fc_N"] + (p["Fs_N"] - p["Fc_N"]) * np.exp(-(v / p["vs_m_s"]) ** 2)
+            levels.append(level)
+        total = np.maximum(sum(levels), 1e-300)
+        for i, level in zip(frictions, levels):
+            forces[i] = friction * level / total
+    return [force / command_gain for force in forces]
+
+
+def _measure(run, effects: list, axis: str, full: Recording, command_gain: float) -> list:
+    """(share, position RMS m) of each effect: the RMS of its own force along ``full`` over the RMS force
+    command of ``full``, and the RMS difference it makes in the true position, both runs without
+    quantisation (with it, two runs part at the first different encoder count and their difference says
+    nothing about the effect). A delay's force is taken from a run without noise either: shifted, the
+    loop's answer to the noise would be credited to the delay."""
+    channel = full.channel(f"{axis}/position_loop")
+    reference_rms = max(_rms(channel[f"{axis}/force_cmd"]), 1e-12)
+    forces = _direct_forces(effects, channel, axis, command_gain)
+    if any(e.name == "command_delay" for e in effects):
+        silent = _direct_forces(effects, run(effects, quantized=False, noisy=False).channel(f"{axis}/position_loop"),
+                                axis, command_gain)
+        forces = [s if e.name == "command_delay" else f for e, f, s in zip(effects, forces, silent)]
+    shares = [_rms(force) / reference_rms for force in forces]
+    exact = run(effects, quantized=False).channel(f"{axis}/position_loop")[f"{axis}/pos_true"]
+    positions = []
     for index in range(len(effects)):
-        other = without_all if len(effects) == 1 else run(effects[:index] + effects[index + 1:])
-        other_channel = other.channel(f"{axis}/position_loop")
-        share = _rms(command - other_channel[f"{axis}/force_cmd"]) / reference_rms
-        position = _rms(channel[f"{axis}/pos_true"] - other_channel[f"{axis}/pos_true"])
-        results.append((share, position))
-    return results
+        other = run(effects[:index] + effects[index + 1:], quantized=False)
+        positions.append(_rms(exact - other.channel(f"{axis}/position_loop")[f"{axis}/pos_true"]))
+    return list(zip(shares, positions))
 
 
-def _conceal(run, effects: list, axis: str, nominal: Recording, noise: float) -> tuple:
-    """Halve every effect that shows in the position by more than ``noise`` (RMS), a few times at most."""
+def _stable(recording: Recording, axis: str) -> bool:
+    """The loop held the reference (finite, within 2 mm)."""
+    channel = recording.channel(f"{axis}/position_loop")
+    error = channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"]
+    return bool(np.all(np.isfinite(error)) and np.max(np.abs(error)) < 2e-3)
+
+
+def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, period: float) -> tuple:
+    """Shrink every effect that shows in the position by more than ``noise`` (RMS), or all of them while
+    the loop does not hold the reference, a few times at most."""
     for _ in range(_HIDE_ATTEMPTS):
         full = run(effects)
-        contributions = _contributions(run, effects, axis, full, nominal)
+        if not _stable(full, axis):
+            effects = [_scaled(e, 0.5, period) for e in effects]
+            continue
+        contributions = _measure(run, effects, axis, full, command_gain)
         loud = [i for i, (_, position) in enumerate(contributions) if position >= 0.9 * noise]
         if not loud:
             return effects, full, contributions
-        effects = [_scaled(e, 0.5) if i in loud else e for i, e in enumerate(effects)]
+        effects = [_scaled(e, 0.5, period) if i in loud else e for i, e in enumerate(effects)]
     full = run(effects)
-    return effects, full, _contributions(run, effects, axis, full, nominal)
+    return effects, full, _measure(run, effects, axis, full, command_gain)
 
 
-def _build_generic(spec: CaseSpec) -> ConcealedCase:
+def _draw_generic(spec: CaseSpec, rng) -> ConcealedCase:
     from workbench.model_file import generic_model_toml
 
-    rng = np.random.default_rng(spec.seed)
     axis_name = spec.axis
     for _ in range(10):  # a plant whose nominal loop is stable and does not saturate
         axis = _generic_plant(rng, spec.outside)
@@ -286,9 +369,11 @@ def _build_generic(spec: CaseSpec) -> ConcealedCase:
         if experiment == "moves-one-way" and "position_spring" in spec.effects:
             experiment = "moves"
 
-        def run(effects, axis=axis, experiment=experiment, experiment_settings=experiment_settings,
-                duration=duration):
-            return simulate_generic(axis, GenericSettings(experiment=experiment, duration_s=duration, axis=axis_name,
+        def run(effects, quantized=True, noisy=True, axis=axis, experiment=experiment,
+                experiment_settings=experiment_settings, duration=duration):
+            plant = dataclasses.replace(axis, encoder_resolution_m=axis.encoder_resolution_m if quantized else 0.0,
+                                        position_noise_m=axis.position_noise_m if noisy else 0.0)
+            return simulate_generic(plant, GenericSettings(experiment=experiment, duration_s=duration, axis=axis_name,
                                                           effects=tuple(effects), seed=spec.seed,
                                                           experiment_settings=experiment_settings))
         nominal = run([])
@@ -299,11 +384,16 @@ def _build_generic(spec: CaseSpec) -> ConcealedCase:
     else:
         raise RuntimeError(f"case {spec.name}: no stable plant drawn")
     prefix = axis_name
-    effects = [_effect_for(name, share, axis_name, channel, prefix, axis.command_gain, axis.period_s, duration, rng)
-               for name, share in zip(spec.effects, spec.target_shares)]
+    force_rate_rms = 0.0
+    if "command_delay" in spec.effects:
+        silent = run([], quantized=False, noisy=False).channel(f"{axis_name}/position_loop")
+        force_rate_rms = _rms(np.gradient(silent[f"{axis_name}/force_cmd"], silent.t_s))
+    effects = [_effect_for(name, share, axis_name, channel, prefix, axis.command_gain, axis.period_s, duration, rng,
+                           force_rate_rms) for name, share in zip(spec.effects, spec.target_shares)]
     full, contributions = nominal, []
     if effects:
-        effects, full, contributions = _conceal(run, effects, axis_name, nominal, axis.position_noise_m)
+        effects, full, contributions = _conceal(run, effects, axis_name, axis.position_noise_m, axis.command_gain,
+                                                axis.period_s)
     full_channel = full.channel(f"{axis_name}/position_loop")
     truth = tuple(TruthEffect(e.name, e.axis, dict(e.parameters), float(share), float(position),
                               bool(position < axis.position_noise_m), _in_command_units(e, axis.command_gain))
@@ -326,12 +416,11 @@ def _build_generic(spec: CaseSpec) -> ConcealedCase:
 # ---------------------------------------------------------------------------------------------- table
 
 
-def _build_table(spec: CaseSpec) -> ConcealedCase:
+def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     from workbench.experiments import ExperimentSettings
     from workbench.parameters import default_table
     from workbench.simulation import SimulationSettings, simulate
 
-    rng = np.random.default_rng(spec.seed)
     axis_name = spec.axis
     experiment = str(rng.choice(("circle", "s-curve", "prbs")))
     controller = str(rng.choice(("pid", "adaptive")))
@@ -344,10 +433,10 @@ def _build_table(spec: CaseSpec) -> ConcealedCase:
     table = default_table()
     mass = table.axis(axis_name).moving_mass_kg
 
-    def run(effects, seed=spec.seed):
+    def run(effects, quantized=True, noisy=True, seed=spec.seed):
         return simulate(SimulationSettings(experiment=experiment, controller=controller, duration_s=duration,
-                                           effects=tuple(effects), seed=seed, position_noise_m=noise,
-                                           experiment_settings=experiment_settings))
+                                           effects=tuple(effects), seed=seed, position_noise_m=noise if noisy else 0.0,
+                                           quantize=quantized, experiment_settings=experiment_settings))
     nominal = run([])
     channel = nominal.channel(f"{axis_name}/position_loop")
     force = _rms(channel[f"{axis_name}/force_cmd"])
@@ -368,7 +457,7 @@ def _build_table(spec: CaseSpec) -> ConcealedCase:
     sim = nominal
     full, contributions = nominal, []
     if effects:
-        effects, full, contributions = _conceal(run, effects, axis_name, nominal, noise)
+        effects, full, contributions = _conceal(run, effects, axis_name, noise, 1.0, 1e-3)
     elif spec.seed % 2:
         full = run([], seed=spec.seed + 50_000)  # a null whose noise differs from its --sim
     full_channel = full.channel(f"{axis_name}/position_loop")
@@ -384,10 +473,23 @@ def _build_table(spec: CaseSpec) -> ConcealedCase:
                      "sim_seed_differs": bool(not effects and spec.seed % 2)})
 
 
+def _concealment(case: ConcealedCase, spec: CaseSpec) -> float:
+    """How well a draw conceals its effects: the least share kept of its target (0 for an effect left visible)."""
+    return min((effect.share / target if effect.hidden else 0.0) for effect, target in zip(case.truth, spec.target_shares))
+
+
 def build_case(spec: CaseSpec) -> ConcealedCase:
     """The case ``spec`` describes (deterministic: the same spec gives the same case)."""
-    if spec.kind == "generic":
-        return _build_generic(spec)
-    if spec.kind == "table":
-        return _build_table(spec)
-    raise ValueError(f"case kind must be 'generic' or 'table', got {spec.kind!r}")
+    if spec.kind not in ("generic", "table"):
+        raise ValueError(f"case kind must be 'generic' or 'table', got {spec.kind!r}")
+    draw = _draw_generic if spec.kind == "generic" else _draw_table
+    rng = np.random.default_rng(spec.seed)
+    best, best_score = None, -1.0
+    for _ in range(_DRAWS if spec.effects else 1):
+        case = draw(spec, rng)
+        score = _concealment(case, spec) if spec.effects else 1.0
+        if score > best_score:
+            best, best_score = case, score
+        if best_score >= 0.5:
+            break
+    return best
