@@ -18,7 +18,7 @@ def _rms(values):
 
 
 def _spec(effect, level=2):
-    """The single-effect case of ``effect`` at target-share level ``level`` (0.04, 0.08, 0.15, 0.3)."""
+    """The single-effect case of ``effect`` at target-share level ``level`` (0.04, 0.08, 0.15, 0.3, 0.1, 0.2)."""
     return [s for s in case_specs(0) if s.effects == (effect,)][level]
 
 

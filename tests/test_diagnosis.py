@@ -194,3 +194,51 @@ def test_foreign_load_on_a_sine_away_from_zero_is_not_taken_for_a_spring():
     assert report["ambiguous"] == []
     assert set(effects) == {"load_force"}
     assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(0.3, rel=0.05)
+
+
+def _by_hand(x, extra, rate=1000.0, seed=4, M=2.0, B=5.0):
+    """A foreign recording of motion ``x`` (m) whose force command holds M a + B v + ``extra`` (N) and noise."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(x.size) / rate
+    v = np.gradient(x, t)
+    force = M * np.gradient(v, t) + B * v + extra + 0.02 * rng.standard_normal(t.size)
+    position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
+    return _recording(position, force, rate)
+
+
+def _two_sines(rate=1000.0, duration=15.0, centre=0.0):
+    t = np.arange(int(duration * rate)) / rate
+    return t, centre + 0.03 * np.sin(2 * np.pi * 0.4 * t) + 0.01 * np.sin(2 * np.pi * 1.3 * t + 1.0)
+
+
+def test_foreign_spring_with_its_rest_position_away_from_the_mean():
+    t, x = _two_sines()
+    k, x0 = 40.0, 0.012  # the command overcomes the spring: + k (x − x0)
+    report = diagnose(_by_hand(x, k * (x - x0))).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert set(effects) == {"position_spring"}
+    assert effects["position_spring"]["parameters"]["k_N_per_m"] == pytest.approx(k, rel=0.05)
+    assert effects["position_spring"]["parameters"]["x0_m"] == pytest.approx(x0, abs=0.05 * np.ptp(x))
+
+
+def test_foreign_step_beside_a_drifting_offset_is_found():
+    t, x = _two_sines()
+    drift = 0.02 * t  # outside the catalogue: an offset growing over the run (0.3 N in all)
+    step = 0.5 * (t >= 4.0)  # a load of −0.5 N from t = 4 s: the command adds + 0.5 N
+    report = diagnose(_by_hand(x, drift + step)).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert "step_disturbance" in effects
+    assert effects["step_disturbance"]["parameters"]["t_s"] == pytest.approx(4.0, abs=0.05)
+    # the drift is not in the model: the step's size takes a share of it
+    assert effects["step_disturbance"]["parameters"]["F_N"] == pytest.approx(-0.5, rel=0.3)
+    assert any(entry["where"].startswith("time:") for entry in report["unexplained"])
+
+
+def test_coulomb_in_one_direction_motion_is_ambiguous_with_a_load():
+    rate = 1000.0
+    t = np.arange(int(12 * rate)) / rate
+    v = 0.01 * (2 + np.sin(2 * np.pi * 0.37 * t) + 0.5 * np.sin(2 * np.pi * 1.1 * t + 1))  # always forward
+    x = np.cumsum(v) / rate
+    report = diagnose(_by_hand(x, 0.4 * np.ones_like(t))).report
+    assert report["effects"] == []
+    assert [sorted(entry["ids"]) for entry in report["ambiguous"]] == [["coulomb_friction", "load_force"]]

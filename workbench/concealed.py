@@ -46,6 +46,7 @@ TRUTH_SIGNALS = ("pos_true", "vel_true", "force_true", "disturbance")
 _BLIND_METADATA_DROPPED = ("effects", "true_values", "true_theta", "generic_axis", "position_noise_m", "table",
                            "controllers", "force_limit_N")
 _TARGET_SHARES = (0.04, 0.08, 0.15, 0.3)
+_MORE_SHARES = (0.1, 0.2)
 _HIDE_ATTEMPTS = 6
 _DRAWS = 3
 
@@ -121,7 +122,7 @@ def blind(recording: Recording) -> Recording:
 
 
 def case_specs(seed: int = 0) -> list:
-    """The standard case list: every catalogue effect alone at four sizes, mixes of two and three, and
+    """The standard case list: every catalogue effect alone at six sizes, mixes of two and three, and
     24 null cases (half of the generic ones with outside physics)."""
     rng = np.random.default_rng(seed)
     specs = []
@@ -153,6 +154,11 @@ def case_specs(seed: int = 0) -> list:
         add("generic", (), (), outside_options[number % 3] if number % 2 else ())
     for number in range(4):
         add("table", (), ())
+    for level, share in enumerate(_MORE_SHARES):  # more sizes (appended: the cases above keep their seeds)
+        for effect in GENERIC_EFFECTS:
+            add("generic", (effect,), (share,), outside_options[level] if level % 2 else ())
+        for effect in TABLE_EFFECTS:
+            add("table", (effect,), (share,))
     return specs
 
 

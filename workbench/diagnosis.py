@@ -32,8 +32,8 @@ __all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "Kinema
 
 #: a term (or an unexplained residual) is reported only when its RMS force is at least this share of the RMS force command
 MINIMUM_FORCE_SHARE = 0.02
-#: two candidates whose (nominal-projected) regressors have |cosine| above this cannot be told apart
-AMBIGUITY_COSINE = 0.95
+#: a candidate that, in an accepted term's stead, explains this share of what the term explains cannot be told from it
+AMBIGUITY_SHARE = 0.9
 #: shortest recording, in samples of the decimated data, and in seconds
 MINIMUM_ROWS = 200
 MINIMUM_DURATION_S = 2.0
@@ -248,6 +248,8 @@ class Term:
     where: str
     explanation: str
     shape: dict = field(default_factory=dict)
+    #: columns that must pass the size and significance tests on their own (all of them when empty)
+    essential: tuple = ()
 
 
 def _sign(v: np.ndarray, floor: float) -> np.ndarray:
@@ -336,12 +338,16 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         best = None
         if moving.size > 20:
             top = STRIBECK_SPEED_SHARE * float(np.median(moving))
-            for vs in np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 8):
-                column = ((np.exp(-(rows.v / vs) ** 2) * sgn) * on)[:, None]
-                c, r = _fit(column[train], residual[train])
-                ssr = float(r @ r)
-                if best is None or ssr < best[0]:
-                    best = (ssr, vs, column)
+            grid = np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 16)
+            ratio = grid[1] / grid[0]
+            for _ in range(2):  # the grid, then a finer one around its best point
+                for vs in grid:
+                    column = ((np.exp(-(rows.v / vs) ** 2) * sgn) * on)[:, None]
+                    c, r = _fit(column[train], residual[train])
+                    ssr = float(r @ r)
+                    if best is None or ssr < best[0]:
+                        best = (ssr, vs, column)
+                grid = best[1] * np.geomspace(1 / ratio, ratio, 11)
         if best is not None:
             _, vs, column = best
             index = names.index("coulomb_friction")
@@ -363,14 +369,13 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                               "position: a force growing linearly with x",
                               "a spring to the frame (cable carrier); its rest position is folded into the load force"))
         else:
-            # the spring's rest position is a constant, which is the load force's column: the spring is
-            # tested on x alone, with its rest position at the mean position of the training rows
+            # k (x − x0) = k (x − c) − k (x0 − c): the slope about the mean training position c and a constant,
+            # which gives the rest position; the slope alone must pass the tests (else it is a load)
             centre = float(np.mean(rows.x[train & real]))
-            terms.append(Term("position_spring", ((rows.x - centre) * on)[:, None],
-                              lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre},
+            terms.append(Term("position_spring", np.column_stack([(rows.x - centre) * on, -on]),
+                              lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre + c[1] / c[0]},
                               "position: a force growing linearly with x",
-                              "a spring to the frame (cable carrier); a rest position away from the mean position "
-                              "is indistinguishable from a constant load and is reported as load_force"))
+                              "a spring to the frame (cable carrier) with its rest position", essential=(0,)))
     ripples = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
     if len(ripples) < MAX_RIPPLES:
         found = _spatial_period(rows, residual, train & real, ripples)
@@ -434,8 +439,8 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
 
 
 def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
-    """A step of the force at an unknown time (change-point scan of the residual mean), unless a
-    ramp in time (drifting offset or friction) explains the residual as well."""
+    """A step of the force at an unknown time (change-point scan of the residual mean), unless it is lost
+    in a ramp in time (drifting offset or friction) fitted with it."""
     index = np.flatnonzero(mask)
     if index.size < 40:
         return None
@@ -457,10 +462,14 @@ def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.
     best = int(np.argmax(gain))
     if gain[best] <= 0:
         return None
-    ramps = np.column_stack([t - t.mean(), (t - t.mean()) * _sign(rows.v[index], rows.velocity_floor),
-                             (t - t.mean()) * rows.v[index]])
-    ramp_gain = max(float((c @ r) ** 2 / (c @ c)) for c in ramps.T if c @ c > 0)
-    if gain[best] < 1.5 * ramp_gain:
+    # a step beside a drift: with ramps in time of an offset, of the friction level and of the viscous friction
+    # fitted with it, the step must still stand out of its (HAC) interval
+    centred = t - t.mean()
+    joint = np.column_stack([centred, centred * _sign(rows.v[index], rows.velocity_floor), centred * rows.v[index],
+                             (t >= t[best]).astype(float) - (t >= t[best]).mean()])
+    c, rj = _fit(joint, r)
+    variance = _hac_covariance(joint, rj)[-1, -1]
+    if not (variance > 0 and c[-1] ** 2 / variance > stats.chi2.ppf(0.99, 1)):
         return None
     t_s = float(t[best])
     column = (-(rows.t >= t_s).astype(float)) * on
@@ -650,7 +659,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     accepted = _select(rows, target, base, train & is_real if sim is None else train, test, is_real, threshold,
                        with_sim=sim is not None, only=None, use_test=True, step_rows=recording_rows)
     # ambiguity between accepted terms and the candidates they can be mistaken for
-    ambiguous = _ambiguities(rows, base, accepted, train & is_real, is_real, sim is not None)
+    ambiguous = _ambiguities(rows, target, base, accepted, train & is_real if sim is None else train, is_real,
+                             sim is not None, 0 if nominal_info is None else None)
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
@@ -844,17 +854,18 @@ def _select(rows, target, base, train, test, real, threshold, *, with_sim, only,
                 continue
             k = term.columns.shape[1]
             own = c[-k:]
-            contribution = term.columns[train] @ own
+            tested = np.array(term.essential or range(k)) + (trial.shape[1] - k)
+            contribution = trial[train][:, tested] @ c[tested]
             if _rms(contribution) < threshold:
                 continue
             if _bic(r, trial.shape[1], n_eff) >= bic_now:
                 continue
-            cov = _hac_covariance(trial[train], r)[-k:, -k:]
+            cov = _hac_covariance(trial[train], r)[np.ix_(tested, tested)]
             try:
-                wald = float(own @ np.linalg.solve(cov, own))
+                wald = float(c[tested] @ np.linalg.solve(cov, c[tested]))
             except np.linalg.LinAlgError:
                 continue
-            if not wald > stats.chi2.ppf(0.95, k):
+            if not wald > stats.chi2.ppf(0.95, tested.size):
                 continue
             if not _physical(term, own):
                 continue
@@ -890,49 +901,49 @@ def _physical(term: Term, coefficients: np.ndarray) -> bool:
     return True
 
 
-def _ambiguities(rows, base, accepted, train, real, with_sim) -> list:
-    """Pairs (accepted term, other candidate) whose regressors, with the nominal columns projected out,
-    are nearly parallel on this data (|cosine| > AMBIGUITY_COSINE)."""
+def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_column) -> list:
+    """Pairs (accepted term, other candidate) this data cannot tell apart: with the other accepted terms kept,
+    the other candidate in the term's stead explains at least :data:`AMBIGUITY_SHARE` of the training force
+    error the term explains, with a physical sign and the refitted mass (column ``mass_column`` of ``base``,
+    or None) still positive."""
     if not accepted:
         return []
-    B = base[train]
-    projector_q, _ = np.linalg.qr(B) if B.shape[1] else (np.zeros((B.shape[0], 0)), None)
-
-    def residualize(column):
-        c = column[train]
-        return c - projector_q @ (projector_q.T @ c)
     on = real.astype(float)
-    # the spring is compared with its rest position at the mean position, as its candidate is built: a rest
-    # position away from the mean is a constant, which is load_force by convention (raw x would carry the
-    # mean position as a constant and be taken for the load on any motion whose x is collinear with a)
+    # the spring is tried with its rest position at the mean position, as its candidate is built: a rest
+    # position away from the mean is a constant, which is load_force by convention
     centre = float(np.mean(rows.x[train & real]))
     simple = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
-              "position_spring": (rows.x - centre) * on, "mass_change": rows.a * on}
-    if with_sim and hasattr(rows, "force_nominal"):
-        simple["force_gain"] = rows.force_nominal * on
-    elif not with_sim:
-        simple.pop("mass_change")
-    out = []
-    seen = set()
-    for term in accepted:
+              "position_spring": (rows.x - centre) * on}
+    if with_sim:
+        simple["mass_change"] = rows.a * on
+        if hasattr(rows, "force_nominal"):
+            simple["force_gain"] = rows.force_nominal * on
+    positive = ("coulomb_friction", "position_spring")
+    y = target[train]
+    out, seen = [], set()
+    for index, term in enumerate(accepted):
         if term.columns.shape[1] != 1 or term.id not in simple:
             continue
-        a = residualize(term.columns[:, 0])
+        kept = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])[train]
+        _, r0 = _fit(kept, y)
+        _, rt = _fit(np.column_stack([kept, term.columns[train]]), y)
+        explained = float(r0 @ r0 - rt @ rt)
+        if explained <= 0:
+            continue
         for other, column in simple.items():
-            if other == term.id or (term.id, other) in seen:
+            if other == term.id or (term.id, other) in seen or other in {t.id for t in accepted}:
                 continue
-            b = residualize(column)
-            norm = np.linalg.norm(a) * np.linalg.norm(b)
-            if norm <= 0:
+            c, ro = _fit(np.column_stack([kept, column[train]]), y)
+            if (other in positive and not c[-1] > 0) or (mass_column is not None and not c[mass_column] > 0):
                 continue
-            cosine = abs(float(a @ b) / norm)
-            if cosine > AMBIGUITY_COSINE:
-                seen.add((other, term.id))
-                seen.add((term.id, other))
-                out.append({"ids": [term.id, other], "chosen_for_fit": term.id, "cosine": cosine,
-                            "explanation": f"{term.id} and {other} have nearly the same regressor on this data "
-                                           f"(|cos| = {cosine:.3f}, e.g. friction against a constant force in "
-                                           "one-direction motion); a recording that exercises both is needed"})
+            share = float(r0 @ r0 - ro @ ro) / explained
+            if share >= AMBIGUITY_SHARE:
+                seen |= {(other, term.id), (term.id, other)}
+                out.append({"ids": [term.id, other], "chosen_for_fit": term.id, "explained_share": share,
+                            "explanation": f"{other} in place of {term.id} explains {100 * min(share, 1):.0f} % of "
+                                           "the force error it explains on this data (e.g. friction against a "
+                                           "constant force in one-direction motion); a recording that "
+                                           "exercises both is needed"})
     return out
 
 
