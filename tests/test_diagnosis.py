@@ -1,6 +1,5 @@
 """``workbench diagnose``: EMPS against the published reference, this table against --sim, a hand-made foreign axis, bad input."""
 import json
-import math
 
 import numpy as np
 import pytest
@@ -20,7 +19,6 @@ PUBLISHED = {"M": 95.1089, "Fv": 203.5034, "Fc": 20.3935, "offset": -3.1648}
 
 
 def _emps(tmp_path_factory, name):
-    from loggers.lab_import import import_lab_export
     from loggers.mcap_reader import read_recording
     from workbench.cli import main
 
@@ -242,3 +240,22 @@ def test_coulomb_in_one_direction_motion_is_ambiguous_with_a_load():
     report = diagnose(_by_hand(x, 0.4 * np.ones_like(t))).report
     assert report["effects"] == []
     assert [sorted(entry["ids"]) for entry in report["ambiguous"]] == [["coulomb_friction", "load_force"]]
+
+
+def test_a_foreign_delay_is_reported_as_lag_or_delay_not_as_an_effect():
+    """On a foreign axis a delay and the drive's own lag act alike: the delay is named as ambiguous with it."""
+    rate, delay = 1000.0, 0.004
+    t, x = _two_sines(rate)
+    x = x + 0.0005 * np.sin(2 * np.pi * 7.0 * t)  # content where a delay shows
+    v = np.gradient(x, t)
+    a = np.gradient(v, t)
+    late = lambda signal: np.interp(t + delay, t, signal)  # noqa: E731  (the drive applies the command d late)
+    rng = np.random.default_rng(5)
+    force = 2.0 * late(a) + 5.0 * late(v) + 0.02 * rng.standard_normal(t.size)
+    position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
+    report = diagnose(_recording(position, force, rate)).report
+    assert report["effects"] == []
+    entries = [entry for entry in report["ambiguous"] if "command_delay" in entry["ids"]]
+    assert len(entries) == 1 and entries[0]["lag_s"] == pytest.approx(delay, abs=0.5 / rate)
+    plain = diagnose(_by_hand(x, np.zeros_like(t))).report  # no delay: nothing beyond the hold's half sample
+    assert not [entry for entry in plain["ambiguous"] if "command_delay" in entry["ids"]]

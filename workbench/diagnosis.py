@@ -678,6 +678,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                                                    paired is not None)
     if nominal_info is None:
         context["mass"] = float(nominal_coefficients[0])
+        ambiguous += _lag_or_delay(nominal_report, real.period_s)
     effects, model_effects = [], []
     for index, term in enumerate(accepted):
         start, stop = split_points[index], split_points[index + 1]
@@ -945,6 +946,19 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
                                            "constant force in one-direction motion); a recording that "
                                            "exercises both is needed"})
     return out
+
+
+def _lag_or_delay(nominal: dict, period_s: float) -> list:
+    """On a foreign axis the nominal lag (the jerk column over the mass) holds a command delay and the drive's
+    own force lag alike: below the diagnosis's cut-off a first-order lag and a delay act the same. Beyond the
+    hold's half sample plus one sample it is reported here, as ambiguous, and stays nominal."""
+    mass, lag = nominal["moving_mass_kg"], nominal["lag_s"]
+    if not (mass > 0 and lag > 1.5 * period_s):
+        return []
+    return [{"ids": ["command_delay", "force_lag"], "chosen_for_fit": "force_lag", "lag_s": lag,
+             "explanation": f"the force follows the command {lag * 1e3:.3g} ms ({lag / period_s:.3g} samples) late: "
+                            "a transport delay (command_delay) or the drive's force/current loop lag; they act "
+                            "alike at the frequencies diagnosed, so it stays in the nominal model (lag_s)"}]
 
 
 def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
