@@ -15,7 +15,7 @@ AXES = ("x", "y")
 
 def register(commands) -> None:
     """Add ``sweep`` to the ``commands`` sub-parsers."""
-    from replay.sweep import RANK_METRICS
+    from replay.sweep_ranking import RANK_METRICS
 
     sweep = commands.add_parser(
         "sweep", help="RLS and design over many recordings and (rho, p0, am1, am2) settings",
