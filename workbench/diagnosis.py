@@ -19,6 +19,7 @@ Coulomb friction as ``+Fc·sign(v)``.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -268,14 +269,17 @@ class _Rows:
     jerk: np.ndarray
     force: np.ndarray
     velocity_floor: float
-    mass: float
+    #: the filter cut-off of the recording (Hz): a ripple shows only where the motion crosses it slower
+    cutoff_hz: float
+    #: with --sim, the simulation model's force command on every row (N), which a force gain scales
+    force_nominal: np.ndarray | None = None
 
 
-def _rows(parts: list, mass: float) -> _Rows:
+def _rows(parts: list, cutoff_hz: float) -> _Rows:
     cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
     v = cat("v")
     floor = 0.005 * float(np.percentile(np.abs(v), 99))
-    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, mass)
+    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz)
 
 
 def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude: list) -> tuple | None:
@@ -286,14 +290,14 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
         return None
     x, r = rows.x[moving], residual[moving] - residual[moving].mean()
     span = float(np.ptp(x))
-    shortest = max(2.5 * float(np.percentile(np.abs(rows.v[moving]), 10)) / rows_cutoff(rows), span / 100, 1e-5)
+    shortest = max(2.5 * float(np.percentile(np.abs(rows.v[moving]), 10)) / rows.cutoff_hz, span / 100, 1e-5)
     if span < 2 * shortest:
         return None
     periods = np.geomspace(shortest, span / 1.5, 800)
     chunk = 100
     power = np.empty(periods.size)
     speeds = np.abs(rows.v[moving])
-    cutoff = rows_cutoff(rows)
+    cutoff = rows.cutoff_hz
     for start in range(0, periods.size, chunk):
         block = periods[start:start + chunk, None]
         visible = speeds[None, :] < 0.4 * cutoff * block  # the ripple's time frequency passes the filter
@@ -311,15 +315,8 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
     return float(fine[int(np.argmax(fine_power))]), float(np.median(power))
 
 
-_CUTOFF = {}
-
-
-def rows_cutoff(rows: _Rows) -> float:
-    return _CUTOFF.get(id(rows), 50.0)
-
-
 def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: list, *, with_sim: bool,
-                real: np.ndarray, lag_in_nominal: bool, step_rows: np.ndarray | None = None) -> list:
+                real: np.ndarray, step_rows: np.ndarray | None = None) -> list:
     """The terms to try next, given the current residual."""
     names = [term.id for term in accepted]
     floor = rows.velocity_floor
@@ -391,8 +388,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                           "time: the force leads the motion (jerk term)",
                           "a transport delay or lag between the command and the force, beyond the nominal sub-sample lag"))
     if with_sim and "force_gain" not in names:
-        terms.append(Term("force_gain", (rows.force_nominal * on)[:, None] if hasattr(rows, "force_nominal") else
-                          (rows.a * rows.mass * on)[:, None],
+        terms.append(Term("force_gain", (rows.force_nominal * on)[:, None],
                           lambda c, _: {"gain": 1.0 / (1.0 + c[0])},
                           "force magnitude: the command scales with the whole model force",
                           "the drive gives a different force per command than the model (force constant)"))
@@ -584,7 +580,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     Raises :class:`InputError` when the data cannot support a diagnosis (too short, no force command,
     constant position) or an argument is out of range.
     """
-    if axis not in ("x", "y") and not isinstance(axis, str):
+    if not isinstance(axis, str):
         raise InputError(f"--axis must be a name like x or y, got {axis!r}")
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
         raise InputError(f"--train-fraction must be in [0.1, 0.95], got {train_fraction!r}")
@@ -614,10 +610,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             train = np.r_[train, np.ones(sim_data.t.size, bool)]
             test = np.r_[test, np.zeros(sim_data.t.size, bool)]
             is_real = np.r_[is_real, np.zeros(sim_data.t.size, bool)]
-    rows = _rows(parts, mass=1.0)
+    rows = _rows(parts, real.cutoff_hz)
     recording_rows = np.zeros(train.size)
     recording_rows[:real.t.size] = 1.0  # a step disturbance belongs to the run it happened in
-    _CUTOFF[id(rows)] = real.cutoff_hz
     force_rms = _rms(rows.force[train & is_real])
     threshold = MINIMUM_FORCE_SHARE * force_rms
 
@@ -639,10 +634,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     target = rows.force - known
     base_fit, _ = _fit(base[train], target[train])
     mass_estimate = nominal_info["mass"] if nominal_info is not None else float(base_fit[0])
-    rows = _Rows(rows.t, rows.x, rows.v, rows.a, rows.jerk, rows.force, rows.velocity_floor, mass_estimate)
-    _CUTOFF[id(rows)] = real.cutoff_hz
     if nominal_info is not None:
-        object.__setattr__(rows, "force_nominal", known)
+        rows = dataclasses.replace(rows, force_nominal=known)
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
@@ -844,7 +837,7 @@ def _select(rows, target, base, train, test, real, threshold, *, with_sim, only,
         bic_now = _bic(residual, design.shape[1], n_eff)
         test_ssr_now = float(full_residual[test] @ full_residual[test]) if use_test else 0.0
         candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real,
-                                 lag_in_nominal=True, step_rows=step_rows)
+                                 step_rows=step_rows)
         if only is not None:
             candidates = [c for c in candidates if c.id in only]
         best = None
@@ -917,7 +910,7 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
               "position_spring": (rows.x - centre) * on}
     if with_sim:
         simple["mass_change"] = rows.a * on
-        if hasattr(rows, "force_nominal"):
+        if rows.force_nominal is not None:
             simple["force_gain"] = rows.force_nominal * on
     positive = ("coulomb_friction", "position_spring")
     y = target[train]
@@ -1056,8 +1049,6 @@ def _locate(rows, residual, mask, info, force_rms, data, accepted) -> dict:
     out["position"] = {"folded": folds, "spectrum_peak_period_m": found[0] if found else None}
     if data.other is not None and rows.t.size == mask.size:
         other = data.other
-        if other.shape[0] == np.count_nonzero(mask[:data.t.size]):
-            pass
         m = min(other.shape[0], r.size)
         out["other_axis"] = {"correlation_with_velocity": float(np.corrcoef(r[:m], other[:m, 0])[0, 1])
                              if np.std(other[:m, 0]) > 0 else 0.0,
