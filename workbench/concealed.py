@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.effects import Effect
+from workbench.effects import FORCE_EFFECTS, Effect, force_along
 from workbench.generic_axis import GenericAxis, GenericExperiment, GenericSettings, simulate_generic
 from workbench.recording import Channel, Recording
 
@@ -279,14 +279,10 @@ def _direct_forces(effects: list, channel: Channel, axis: str, command_gain: flo
     forces = []
     for effect in effects:
         p = effect.parameters
-        if effect.name == "force_ripple":
-            force = p["amplitude_N"] * np.sin(2 * np.pi * x / p["period_m"] + p["phase_rad"])
-        elif effect.name == "load_force":
-            force = np.full_like(x, p["F_N"])
-        elif effect.name == "position_spring":
-            force = -p["k_N_per_m"] * (x - p["x0_m"])
-        elif effect.name == "step_disturbance":
-            force = p["F_N"] * (t >= p["t_s"])
+        if effect.name in _FRICTION:
+            force = None  # below: what the disturbance holds besides the other force effects
+        elif effect.name in FORCE_EFFECTS:
+            force = force_along(effect.name, p, x, v, t, np.sign(v))
         elif effect.name == "mass_change":
             force = -p["dM_kg"] * np.gradient(v, t)
         elif effect.name == "force_gain":
@@ -295,24 +291,17 @@ def _direct_forces(effects: list, channel: Channel, axis: str, command_gain: flo
             period = float(np.median(np.diff(t)))
             source = np.clip(np.floor((t - p["delay_s"]) / period + 1e-9).astype(int), 0, t.size - 1)
             force = command_gain * (command[source] - command)
-        elif effect.name in _FRICTION:
-            force = None  # below: what the disturbance holds besides the other force effects
         else:
             raise ValueError(f"no direct force for effect {effect.name!r}")
         forces.append(force)
     frictions = [i for i, e in enumerate(effects) if e.name in _FRICTION]
     if frictions:
-        others = sum((forces[i] for i, e in enumerate(effects)
-                      if e.name in ("force_ripple", "load_force", "position_spring", "step_disturbance")),
+        others = sum((forces[i] for i, e in enumerate(effects) if e.name in FORCE_EFFECTS and e.name not in _FRICTION),
                      np.zeros_like(x))
         friction = channel[f"{axis}/disturbance"] - others
         levels = []
         for i in frictions:  # two frictions share the recorded friction in proportion to their sliding levels
-            p = effects[i].parameters
-            level = np.full_like(v, p["Fc_N"])
-            if effects[i].name == "stribeck_friction":
-                level = p["Fc_N"] + (p["Fs_N"] - p["Fc_N"]) * np.exp(-(v / p["vs_m_s"]) ** 2)
-            levels.append(level)
+            levels.append(np.abs(force_along(effects[i].name, effects[i].parameters, x, v, t, np.ones_like(v))))
         total = np.maximum(sum(levels), 1e-300)
         for i, level in zip(frictions, levels):
             forces[i] = friction * level / total

@@ -27,6 +27,7 @@ import numpy as np
 from scipy import signal as sp_signal
 from scipy import stats
 
+from workbench.effects import FORCE_EFFECTS, force_along
 from workbench.errors import InputError
 
 __all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "KinematicData", "prepare"]
@@ -548,20 +549,9 @@ def _simulation_nominal(sim, axis: str) -> dict:
 
 def _known_effect_force(name: str, values: dict, data: KinematicData, floor: float) -> np.ndarray:
     """The force command share (N) of a known force effect: −f_effect (the command must overcome it)."""
-    sgn = _sign(data.v, floor)
-    if name == "coulomb_friction":
-        return values["Fc_N"] * sgn
-    if name == "stribeck_friction":
-        return (values["Fc_N"] + (values["Fs_N"] - values["Fc_N"]) * np.exp(-(data.v / values["vs_m_s"]) ** 2)) * sgn
-    if name == "force_ripple":
-        return -values["amplitude_N"] * np.sin(2 * np.pi * data.x / values["period_m"] + values.get("phase_rad", 0.0))
-    if name == "load_force":
-        return -values["F_N"] * np.ones_like(data.x)
-    if name == "position_spring":
-        return values["k_N_per_m"] * (data.x - values.get("x0_m", 0.0))
-    if name == "step_disturbance":
-        return -values["F_N"] * (data.t - data.t[0] >= values["t_s"])
-    return np.zeros_like(data.x)  # command_delay: part of the nominal lag
+    if name not in FORCE_EFFECTS:
+        return np.zeros_like(data.x)  # command_delay: part of the nominal lag
+    return -force_along(name, values, data.x, data.v, data.t - data.t[0], _sign(data.v, floor))
 
 
 def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.6, validate=None) -> Diagnosis:

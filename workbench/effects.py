@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["EFFECT_PARAMETERS", "Effect", "parse_effect", "PlantModifiers", "plant_modifiers", "pack_force_effects", "effect_force"]
+__all__ = ["EFFECT_PARAMETERS", "Effect", "parse_effect", "PlantModifiers", "plant_modifiers", "pack_force_effects", "effect_force",
+           "FORCE_EFFECTS", "force_along"]
 
 #: effect id -> (required parameter names, optional parameter names)
 EFFECT_PARAMETERS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -28,6 +29,8 @@ EFFECT_PARAMETERS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
 
 _FORCE_KINDS = {"coulomb_friction": 1, "stribeck_friction": 2, "force_ripple": 3, "load_force": 4,
                 "position_spring": 5, "step_disturbance": 6}
+#: the effects that are a force on the mover (the others modify the plant)
+FORCE_EFFECTS = tuple(_FORCE_KINDS)
 _NON_NEGATIVE = {"Fc_N", "Fs_N", "k_N_per_m", "delay_s", "t_s", "saturation_N"}
 _POSITIVE = {"vs_m_s", "period_m", "gain"}
 
@@ -161,3 +164,24 @@ def effect_force(effects: np.ndarray, x: float, v: float, t: float, drive_force:
         stopping = -(drive_force + total + mass * v / stick_time)
         total += min(max(stopping, -friction_limit), friction_limit)
     return total
+
+
+def force_along(name: str, parameters: dict, x: np.ndarray, v: np.ndarray, t: np.ndarray,
+                direction: np.ndarray) -> np.ndarray:
+    """The force (N) the force effect ``name`` puts on the mover along a path, (N,) like ``x``: x (m),
+    v (m/s), t (s since the run's start); friction opposes ``direction`` (sign(v), or a smoothed sign) at
+    its sliding level (the stick phase depends on the other forces and is the simulator's, :func:`effect_force`)."""
+    p = parameters
+    if name == "coulomb_friction":
+        return -p["Fc_N"] * direction
+    if name == "stribeck_friction":
+        return -(p["Fc_N"] + (p["Fs_N"] - p["Fc_N"]) * np.exp(-(v / p["vs_m_s"]) ** 2)) * direction
+    if name == "force_ripple":
+        return p["amplitude_N"] * np.sin(2 * np.pi * x / p["period_m"] + p.get("phase_rad", 0.0))
+    if name == "load_force":
+        return np.full_like(x, p["F_N"], dtype=float)
+    if name == "position_spring":
+        return -p["k_N_per_m"] * (x - p.get("x0_m", 0.0))
+    if name == "step_disturbance":
+        return p["F_N"] * (t >= p["t_s"])
+    raise ValueError(f"{name!r} is not a force effect; force effects: {', '.join(FORCE_EFFECTS)}")
