@@ -232,6 +232,27 @@ def test_foreign_step_beside_a_drifting_offset_is_found():
     assert any(entry["where"].startswith("time:") for entry in report["unexplained"])
 
 
+def test_step_time_counts_from_the_recordings_first_sample(tmp_path):
+    """A recording whose clock starts far from zero (a device or wall clock): the step's t_s is counted from
+    its first sample, as the simulator counts it, in the report and in the model file."""
+    t, x = _two_sines()
+    recording = _by_hand(x, 0.5 * (t >= 4.0))
+    start_ns = 1_765_000_000 * 10**9  # a wall clock
+    channel = recording.channels["x/position_loop"]
+    shifted = Recording({channel.name: Channel(channel.name, channel.t_ns + start_ns, channel.signals, channel.units)})
+    result = diagnose(shifted)
+    effects = {e["id"]: e for e in result.report["effects"]}
+    assert effects["step_disturbance"]["parameters"]["t_s"] == pytest.approx(4.0, abs=0.05)
+    path = tmp_path / "model.toml"
+    path.write_text(result.model_toml())
+    from workbench.model_file import read_model_file
+    step = next(e for e in read_model_file(path).effects if e.name == "step_disturbance")
+    assert step.parameters["t_s"] == pytest.approx(4.0, abs=0.05)
+    # the residuals keep the recording's own clock, to sit beside its signals in a view
+    t_residual, _ = result.residuals["nominal"]
+    assert t_residual[0] > start_ns / 1e9
+
+
 def test_coulomb_in_one_direction_motion_is_ambiguous_with_a_load():
     rate = 1000.0
     t = np.arange(int(12 * rate)) / rate

@@ -66,7 +66,8 @@ CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_for
 class KinematicData:
     """One axis, filtered and decimated: rows at ``rate_hz``.
 
-    ``t`` (N,) s; ``x`` m, ``v`` m/s, ``a`` m/s², ``jerk`` m/s³ from a zero-phase 4th-order Butterworth
+    ``t`` (N,) s since the recording's first sample (``start_s`` on its own clock), as the simulator counts
+    time; ``x`` m, ``v`` m/s, ``a`` m/s², ``jerk`` m/s³ from a zero-phase 4th-order Butterworth
     of the position at ``cutoff_hz`` and central differences; ``force`` the force command (same filter);
     ``other`` (N, 2) the other axis's velocity and acceleration, or None; ``period_s`` the original
     sample period.
@@ -83,6 +84,7 @@ class KinematicData:
     cutoff_hz: float
     period_s: float
     decimation: int
+    start_s: float
 
 
 def _find_channel(recording, axis: str, what: str):
@@ -160,9 +162,9 @@ def prepare(recording, axis: str = "x", *, what: str = "recording") -> Kinematic
     d = decimated[:, keep]
     if np.sqrt(np.mean(d[1] ** 2)) <= 0:
         raise InputError(f"{what}: the axis does not move; nothing to learn from")
-    return KinematicData(t=time[keep] + t_ns[0] / 1e9, x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
+    return KinematicData(t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
-                         period_s=period, decimation=decimation)
+                         period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9)
 
 
 # --- statistics ---------------------------------------------------------------------------------------------
@@ -551,7 +553,7 @@ def _known_effect_force(name: str, values: dict, data: KinematicData, floor: flo
     """The force command share (N) of a known force effect: −f_effect (the command must overcome it)."""
     if name not in FORCE_EFFECTS:
         return np.zeros_like(data.x)  # command_delay: part of the nominal lag
-    return -force_along(name, values, data.x, data.v, data.t - data.t[0], _sign(data.v, floor))
+    return -force_along(name, values, data.x, data.v, data.t, _sign(data.v, floor))
 
 
 def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.6, validate=None) -> Diagnosis:
@@ -715,6 +717,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         "locate": locate,
         "shared_with_sim": [{"id": t.id, **{k: v for k, v in t.shape.items()}} for t in shared],
         "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
+                   "times": "s since the recording's first sample (as the simulator counts them)",
+                   "recording_start_s": real.start_s,
                    "filter": "4th-order Butterworth, zero-phase; central differences; FIR decimation",
                    "train_rows": int(np.count_nonzero(train & real_rows)),
                    "test_rows": int(np.count_nonzero(test & real_rows)),
@@ -724,12 +728,12 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     }
     if sim is not None:
         report["comparison"] = _compare(recording, sim, axis)
-    residuals = {}
+    residuals = {}  # on each recording's own clock, to sit beside its signals
     for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
-        residuals[label] = (rows.t[real_rows & ~test] if held is not None else rows.t[real_rows],
-                            (rows.force - prediction)[real_rows & ~test] if held is not None else (rows.force - prediction)[real_rows])
+        own = real_rows & ~test if held is not None else real_rows
+        residuals[label] = (rows.t[own] + real.start_s, (rows.force - prediction)[own])
         if held is not None:
-            residuals[f"{label}_validate"] = (rows.t[test], (rows.force - prediction)[test])
+            residuals[f"{label}_validate"] = (rows.t[test] + held.start_s, (rows.force - prediction)[test])
     notes = ()
     if nominal_info is None:
         notes = ("mass and viscous friction refitted in the units of the force command (a command gain is folded in)",)
@@ -1050,8 +1054,8 @@ def _locate(rows, residual, mask, info, force_rms, data, accepted) -> dict:
 def _compare(recording, sim, axis) -> dict:
     """The two recordings of the same experiment side by side: force command and position differences."""
     a, b = _find_channel(recording, axis, "recording"), _find_channel(sim, axis, "--sim")
-    t = a.t_ns / 1e9
-    tb = b.t_ns / 1e9
+    t = (a.t_ns - a.t_ns[0]) / 1e9  # each from its first sample: the same experiment on two clocks
+    tb = (b.t_ns - b.t_ns[0]) / 1e9
     inside = (t >= tb[0]) & (t <= tb[-1])
     if np.count_nonzero(inside) < 10:
         return {"overlap_s": 0.0}
