@@ -232,6 +232,17 @@ def test_foreign_step_beside_a_drifting_offset_is_found():
     assert any(entry["where"].startswith("time:") for entry in report["unexplained"])
 
 
+def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
+    t, x = _two_sines()
+    # a load of −0.5 N from t = 12 s, after the training part (the first 60 %, to 9 s) has ended
+    report = diagnose(_by_hand(x, 0.5 * (t >= 12.0)), train_fraction=0.6).report
+    assert "step_disturbance" not in {e["id"] for e in report["effects"]}
+    steps = [entry for entry in report["unexplained"] if entry["where"].startswith("time: a step")]
+    assert len(steps) == 1
+    assert steps[0]["t_s"] == pytest.approx(12.0, abs=0.05)
+    assert steps[0]["command_step_N"] == pytest.approx(0.5, rel=0.1)
+
+
 def test_step_time_counts_from_the_recordings_first_sample(tmp_path):
     """A recording whose clock starts far from zero (a device or wall clock): the step's t_s is counted from
     its first sample, as the simulator counts it, in the report and in the model file."""

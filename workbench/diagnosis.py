@@ -437,18 +437,17 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
     return _ripple_term(rows, period, on)
 
 
-def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
-    """A step of the force at an unknown time (change-point scan of the residual mean), unless it is lost
-    in a ramp in time (drifting offset or friction) fitted with it."""
-    index = np.flatnonzero(mask)
-    if index.size < 40:
+def _change_point(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: float) -> tuple | None:
+    """``(t_s, size N)`` of the strongest step of ``residual``'s mean over ``t`` (s, rows in time order) once a
+    function of velocity (m/s) is removed, when the step still stands out of its HAC interval (99 %) with ramps in
+    time of an offset, of the friction level and of the viscous friction fitted beside it (drift); else None."""
+    if t.size < 40:
         return None
-    t = rows.t[index]
     # what a function of velocity explains is not a step in time (friction that depends on speed)
-    _, _, _, bins = _binned(rows.v[index], residual[index], 12)
-    indicator = np.zeros((index.size, bins.max() + 1))
-    indicator[np.arange(index.size), bins] = 1.0
-    _, r = _fit(indicator, residual[index])
+    _, _, _, bins = _binned(v, residual, 12)
+    indicator = np.zeros((t.size, bins.max() + 1))
+    indicator[np.arange(t.size), bins] = 1.0
+    _, r = _fit(indicator, residual)
     n = r.size
     tail = np.cumsum(r[::-1])[::-1]  # sum from k to the end
     k = np.arange(n)
@@ -461,16 +460,23 @@ def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.
     best = int(np.argmax(gain))
     if gain[best] <= 0:
         return None
-    # a step beside a drift: with ramps in time of an offset, of the friction level and of the viscous friction
-    # fitted with it, the step must still stand out of its (HAC) interval
     centred = t - t.mean()
-    joint = np.column_stack([centred, centred * _sign(rows.v[index], rows.velocity_floor), centred * rows.v[index],
+    joint = np.column_stack([centred, centred * _sign(v, floor), centred * v,
                              (t >= t[best]).astype(float) - (t >= t[best]).mean()])
     c, rj = _fit(joint, r)
     variance = _hac_covariance(joint, rj)[-1, -1]
     if not (variance > 0 and c[-1] ** 2 / variance > stats.chi2.ppf(0.99, 1)):
         return None
-    t_s = float(t[best])
+    return float(t[best]), float(c[-1])
+
+
+def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
+    """A step of the force at an unknown time (:func:`_change_point` on the rows of ``mask``), or None."""
+    index = np.flatnonzero(mask)
+    found = _change_point(rows.t[index], rows.v[index], residual[index], rows.velocity_floor)
+    if found is None:
+        return None
+    t_s = found[0]
     column = (-(rows.t >= t_s).astype(float)) * on
     return Term("step_disturbance", column[:, None], lambda c, _: {"F_N": c[0], "t_s": t_s},
                 f"time: from t = {t_s:.3f} s", "a force that switches on at one instant (a load picked up, a collision)",
@@ -698,7 +704,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     real_rows = is_real
     final_residual = rows.force - augmented_prediction
     reference_rms = _rms(final_residual[~is_real]) if sim is not None and paired is None else None
-    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, reference_rms)
+    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, reference_rms,
+                               recording_rows > 0)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted)
     fit = {}
     for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
@@ -958,8 +965,9 @@ def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
     return edges, means, counts, index
 
 
-def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms=None) -> list:
-    """What the final residual still holds, by frequency, position, velocity and time, in N."""
+def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms=None, recording=None) -> list:
+    """What the final residual still holds, by frequency, position, velocity and time, in N; a step in time is
+    looked for on the rows of ``recording`` (the recording's own, in time order; all of ``mask`` when None)."""
     r = residual[mask]
     t, x, v = rows.t[mask], rows.x[mask], rows.v[mask]
     out = []
@@ -992,6 +1000,19 @@ def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms
                     "explanation": f"the residual changes steadily over the run, mostly with {kind}: "
                                    "friction or a load that drifts (not a catalogue effect)"})
         r = rr + c[0]
+    # time: a step that no accepted step disturbance explains (in the held-out part, where the training part
+    # cannot fit it, or one that failed the selection's tests)
+    own = np.ones(r.size, bool) if recording is None else recording[mask]
+    step = _change_point(t[own], v[own], r[own], rows.velocity_floor)
+    if step is not None:
+        after = float(np.mean(t[own] >= step[0]))
+        size = abs(step[1]) * math.sqrt(after * (1 - after))
+        if size >= threshold:
+            out.append({"where": f"time: a step at {step[0]:.3g} s", "t_s": step[0], "command_step_N": step[1],
+                        "rms_N": size,
+                        "explanation": "the residual's level changes at one instant, and no step disturbance in the "
+                                       "model explains it (it falls in the held-out part, where the training part "
+                                       "cannot fit it, or it failed the selection's tests)"})
     # position and velocity: binned means that stand out of their noise
     for name, values, unit, scale in (("position", x, "mm", 1e3), ("velocity", v, "m/s", 1.0)):
         edges, means, counts, index = _binned(values, r - r.mean(), 30)
