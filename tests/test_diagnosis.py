@@ -232,6 +232,33 @@ def test_foreign_step_beside_a_drifting_offset_is_found():
     assert any(entry["where"].startswith("time:") for entry in report["unexplained"])
 
 
+def _generic_friction_run(controller, effect, rate_hz=2000.0):
+    from workbench.generic_axis import GenericAxis, GenericSettings, simulate_generic
+    axis = GenericAxis(mass_kg=5.0, viscous_N_s_per_m=20.0, force_lag_s=0.0005, rate_hz=rate_hz, controller=controller)
+    return simulate_generic(axis, GenericSettings(experiment="moves", duration_s=12.0, seed=3, effects=(effect,)))
+
+
+def test_a_small_stribeck_hump_names_the_friction_stribeck():
+    """A hump of 0.8 Fc at vs = 6 mm/s moves about 2.5 % of the force command (on the true velocity) and less
+    on the filtered rows; sized with the Coulomb level, the friction is named Stribeck (before: Coulomb, 13 %
+    high)."""
+    effect = Effect("stribeck_friction", {"Fc_N": 0.13, "Fs_N": 0.234, "vs_m_s": 0.006})
+    report = diagnose(_generic_friction_run("pid+ff", effect)).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(0.13, rel=0.1)
+    assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(0.234, rel=0.1)
+
+
+def test_the_force_held_at_rest_under_pid_is_no_stribeck_hump():
+    """Under PID the integrator's friction compensation stays held at each stop; a hump reaching into the rest
+    rows took it for a Stribeck friction."""
+    report = diagnose(_generic_friction_run("pid", Effect("coulomb_friction", {"Fc_N": 0.14}), rate_hz=1000.0)).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.14, rel=0.1)
+
+
 def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
     t, x = _two_sines()
     # a load of −0.5 N from t = 12 s, after the training part (the first 60 %, to 9 s) has ended

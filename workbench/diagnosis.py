@@ -254,6 +254,9 @@ class Term:
     shape: dict = field(default_factory=dict)
     #: columns that must pass the size and significance tests on their own (all of them when empty)
     essential: tuple = ()
+    #: the accepted term this one completes into one effect (Stribeck's hump completes a Coulomb friction):
+    #: the size test takes the two together, the other tests this term's own columns
+    completes: str = ""
 
 
 def _sign(v: np.ndarray, floor: float) -> np.ndarray:
@@ -338,11 +341,14 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         best = None
         if moving.size > 20:
             top = STRIBECK_SPEED_SHARE * float(np.median(moving))
+            # the hump is a friction of sliding: zero at rest, where the static friction holds whatever force the
+            # loop left (an integrator's friction compensation), which a hump reaching into the rest rows would take
+            sliding = (np.abs(rows.v) >= floor).astype(float)
             grid = np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 16)
             ratio = grid[1] / grid[0]
             for _ in range(2):  # the grid, then a finer one around its best point
                 for vs in grid:
-                    column = ((np.exp(-(rows.v / vs) ** 2) * sgn) * on)[:, None]
+                    column = ((np.exp(-(rows.v / vs) ** 2) * sgn * sliding) * on)[:, None]
                     c, r = _fit(column[train], residual[train])
                     ssr = float(r @ r)
                     if best is None or ssr < best[0]:
@@ -357,7 +363,8 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                 return {"Fc_N": fc, "Fs_N": fc + c[0], "vs_m_s": vs}
             terms.append(Term("stribeck_friction", column, parameters,
                               f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s",
-                              "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs}))
+                              "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs},
+                              completes="coulomb_friction"))
     if "load_force" not in names and "position_spring" not in names:
         terms.append(Term("load_force", (-on)[:, None], lambda c, _: {"F_N": c[0]},
                           "everywhere: a constant offset of the force command",
@@ -681,7 +688,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         values, errors = _delta(function, coefficients, cov)
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
               if errors[k] > 0 and k not in term.shape}
-        contribution = term.columns[fit_rows] @ coefficients
+        # a term that completes another is reported as the one effect they make (Stribeck: the whole friction)
+        whole = np.r_[_columns_of(term.completes, accepted, base.shape[1]), np.arange(start, stop)]
+        contribution = design[fit_rows][:, whole] @ all_coefficients[whole]
         entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
                                 f"({100 * _rms(contribution) / force_rms:.3g} % of the RMS force command)",
@@ -850,7 +859,8 @@ def _select(rows, target, base, train, test, real, threshold, *, with_sim, only,
             k = term.columns.shape[1]
             own = c[-k:]
             tested = np.array(term.essential or range(k)) + (trial.shape[1] - k)
-            contribution = trial[train][:, tested] @ c[tested]
+            sized = np.r_[_columns_of(term.completes, accepted, base.shape[1]), tested]
+            contribution = trial[train][:, sized] @ c[sized]
             if _rms(contribution) < threshold:
                 continue
             if _bic(r, trial.shape[1], n_eff) >= bic_now:
@@ -881,6 +891,17 @@ def _select(rows, target, base, train, test, real, threshold, *, with_sim, only,
         design = trial
         accepted.append(term)
     return accepted
+
+
+def _columns_of(term_id: str, accepted: list, offset: int) -> np.ndarray:
+    """Indices of the columns of the accepted term ``term_id`` in the design (base of ``offset`` columns,
+    then the accepted terms' columns in order); empty when there is none."""
+    start = offset
+    for term in accepted:
+        if term.id == term_id:
+            return np.arange(start, start + term.columns.shape[1])
+        start += term.columns.shape[1]
+    return np.arange(0)
 
 
 def _physical(term: Term, coefficients: np.ndarray) -> bool:
