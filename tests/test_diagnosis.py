@@ -259,6 +259,21 @@ def test_the_force_held_at_rest_under_pid_is_no_stribeck_hump():
     assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.14, rel=0.1)
 
 
+def test_stribeck_seen_through_the_dip_the_filter_leaves_at_sharp_reversals():
+    """At a fast reversal the filtered force rounds the friction's step, which reads as a dip of the friction
+    near rest; the Stribeck velocity is searched among humps (Fs > Fc) only, or the dip hides the hump
+    (before: named Coulomb, Fc 7 % high)."""
+    t, x = _two_sines(duration=20.0)
+    v = np.gradient(x, t)
+    fc, fs, vs = 1.0, 1.4, 0.008
+    friction = (fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.sign(v)
+    effects = {e["id"]: e["parameters"] for e in diagnose(_by_hand(x, friction)).report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(fc, rel=0.05)
+    # the rounded reversal still pulls the hump's height down a little
+    assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(fs, rel=0.15)
+
+
 def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
     t, x = _two_sines()
     # a load of −0.5 N from t = 12 s, after the training part (the first 60 %, to 9 s) has ended

@@ -351,8 +351,12 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                     column = ((np.exp(-(rows.v / vs) ** 2) * sgn * sliding) * on)[:, None]
                     c, r = _fit(column[train], residual[train])
                     ssr = float(r @ r)
-                    if best is None or ssr < best[0]:
+                    # only a hump above the sliding level (Fs > Fc) is physical: a dip near rest is the filter's
+                    # smoothing of a reversal, not friction
+                    if c[0] > 0 and (best is None or ssr < best[0]):
                         best = (ssr, vs, column)
+                if best is None:
+                    break
                 grid = best[1] * np.geomspace(1 / ratio, ratio, 11)
         if best is not None:
             _, vs, column = best
