@@ -321,16 +321,28 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
     return float(fine[int(np.argmax(fine_power))]), float(np.median(power))
 
 
+def _single_columns(rows: _Rows, on: np.ndarray, centre: float) -> dict:
+    """The one-column candidates, id -> (N,): what :func:`_candidates` builds them from and what the ambiguity
+    check puts in an accepted term's place (``on`` the real rows; the spring's slope about ``centre``, m)."""
+    columns = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
+               "position_spring": (rows.x - centre) * on, "mass_change": rows.a * on}
+    if rows.force_nominal is not None:
+        columns["force_gain"] = rows.force_nominal * on
+    return columns
+
+
 def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: list, *, with_sim: bool,
                 real: np.ndarray, step_rows: np.ndarray | None = None) -> list:
     """The terms to try next, given the current residual."""
     names = [term.id for term in accepted]
     floor = rows.velocity_floor
     on = real.astype(float)  # candidate terms act on the real rows only (zero on the simulation's)
+    centre = float(np.mean(rows.x[train & real]))
+    single = _single_columns(rows, on, centre)
     sgn = _sign(rows.v, floor)
     terms = []
     if "coulomb_friction" not in names and "stribeck_friction" not in names:
-        terms.append(Term("coulomb_friction", (sgn * on)[:, None], lambda c, _: {"Fc_N": c[0]},
+        terms.append(Term("coulomb_friction", single["coulomb_friction"][:, None], lambda c, _: {"Fc_N": c[0]},
                           "velocity: a step of the force at every reversal",
                           "a force of constant size opposing the motion (dry friction)"))
     if "coulomb_friction" in names and "stribeck_friction" not in names:
@@ -370,7 +382,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                               "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs},
                               completes="coulomb_friction"))
     if "load_force" not in names and "position_spring" not in names:
-        terms.append(Term("load_force", (-on)[:, None], lambda c, _: {"F_N": c[0]},
+        terms.append(Term("load_force", single["load_force"][:, None], lambda c, _: {"F_N": c[0]},
                           "everywhere: a constant offset of the force command",
                           "a constant force on the mover (gravity on an incline, cable drag, a drive offset)"))
     if "position_spring" not in names:
@@ -382,8 +394,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         else:
             # k (x − x0) = k (x − c) − k (x0 − c): the slope about the mean training position c and a constant,
             # which gives the rest position; the slope alone must pass the tests (else it is a load)
-            centre = float(np.mean(rows.x[train & real]))
-            terms.append(Term("position_spring", np.column_stack([(rows.x - centre) * on, -on]),
+            terms.append(Term("position_spring", np.column_stack([single["position_spring"], single["load_force"]]),
                               lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre + c[1] / c[0]},
                               "position: a force growing linearly with x",
                               "a spring to the frame (cable carrier) with its rest position", essential=(0,)))
@@ -393,7 +404,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         if found is not None:
             terms.append(_ripple_term(rows, found[0], on))
     if with_sim and "mass_change" not in names:
-        terms.append(Term("mass_change", (rows.a * on)[:, None], lambda c, _: {"dM_kg": c[0]},
+        terms.append(Term("mass_change", single["mass_change"][:, None], lambda c, _: {"dM_kg": c[0]},
                           "acceleration: the force command scales with a",
                           "the moving mass differs from the simulation's (a payload)"))
     if with_sim and "command_delay" not in names:
@@ -402,7 +413,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                           "time: the force leads the motion (jerk term)",
                           "a transport delay or lag between the command and the force, beyond the nominal sub-sample lag"))
     if with_sim and "force_gain" not in names:
-        terms.append(Term("force_gain", (rows.force_nominal * on)[:, None],
+        terms.append(Term("force_gain", single["force_gain"][:, None],
                           lambda c, _: {"gain": 1.0 / (1.0 + c[0])},
                           "force magnitude: the command scales with the whole model force",
                           "the drive gives a different force per command than the model (force constant)"))
@@ -928,16 +939,11 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     or None) still positive."""
     if not accepted:
         return []
-    on = real.astype(float)
     # the spring is tried with its rest position at the mean position, as its candidate is built: a rest
     # position away from the mean is a constant, which is load_force by convention
-    centre = float(np.mean(rows.x[train & real]))
-    simple = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
-              "position_spring": (rows.x - centre) * on}
-    if with_sim:
-        simple["mass_change"] = rows.a * on
-        if rows.force_nominal is not None:
-            simple["force_gain"] = rows.force_nominal * on
+    simple = _single_columns(rows, real.astype(float), float(np.mean(rows.x[train & real])))
+    if not with_sim:  # mass and force gain are nominal columns there, not candidates
+        simple = {k: v for k, v in simple.items() if k not in ("mass_change", "force_gain")}
     positive = ("coulomb_friction", "position_spring")
     y = target[train]
     out, seen = [], set()
