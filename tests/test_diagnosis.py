@@ -274,6 +274,20 @@ def test_stribeck_seen_through_the_dip_the_filter_leaves_at_sharp_reversals():
     assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(fs, rel=0.15)
 
 
+def test_a_step_is_sized_as_a_change_of_level():
+    """On a pure sine a spring is collinear with the refitted mass, which absorbs its slope; the constant
+    its rest position leaves (0.01 N, too small to report as a load) went into the step (before: 20 % high)."""
+    rate = 1000.0
+    t = np.arange(int(12 * rate)) / rate
+    x = 0.01 * (1 - np.cos(2 * np.pi * t))
+    spring = 5.0 * (x - 0.008)
+    report = diagnose(_by_hand(x, spring + 0.05 * (t >= 6.0), rate=rate)).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"step_disturbance"}
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.05, rel=0.05)
+    assert effects["step_disturbance"]["t_s"] == pytest.approx(6.0, abs=0.05)
+
+
 def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
     t, x = _two_sines()
     # a load of −0.5 N from t = 12 s, after the training part (the first 60 %, to 9 s) has ended

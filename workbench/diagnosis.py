@@ -680,10 +680,16 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
     fit_rows = (is_real if held is None else train) if sim is None or paired is not None else (train | (is_real & ~test) if held is None else train)
-    all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
-    covariance = _hac_covariance(design[fit_rows], all_residual)
+    # a step is a change of level: its size is estimated with the level before it free, unless a load (or a
+    # spring with its rest position) already holds that level; the level itself is a load too small to report
+    levels = {t.id for t in accepted if t.id == "load_force" or (t.id == "position_spring" and t.columns.shape[1] > 1)}
+    parameter_design = design
+    if any(t.id == "step_disturbance" for t in accepted) and not levels:
+        parameter_design = np.column_stack([design, -recording_rows])
+    all_coefficients, all_residual = _fit(parameter_design[fit_rows], target[fit_rows])
+    covariance = _hac_covariance(parameter_design[fit_rows], all_residual)
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
-    blocks = np.split(all_coefficients, split_points[:-1])
+    blocks = np.split(all_coefficients[:design.shape[1]], split_points[:-1])
     context = {"coefficients": blocks[1:], "mass": mass_estimate}
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
