@@ -299,6 +299,15 @@ def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
     assert steps[0]["command_step_N"] == pytest.approx(0.5, rel=0.1)
 
 
+def test_an_accepted_step_is_not_reported_again_as_unexplained():
+    """A step just before the split: the training part barely sizes it, and the training fit's error on the
+    held-out rows read as a second, unexplained step."""
+    t, x = _two_sines()
+    report = diagnose(_by_hand(x, 0.5 * (t >= 8.6)), train_fraction=0.6).report
+    assert "step_disturbance" in {e["id"] for e in report["effects"]}
+    assert not [entry for entry in report["unexplained"] if entry["where"].startswith("time: a step")]
+
+
 def test_step_time_counts_from_the_recordings_first_sample(tmp_path):
     """A recording whose clock starts far from zero (a device or wall clock): the step's t_s is counted from
     its first sample, as the simulator counts it, in the report and in the model file."""
@@ -328,6 +337,21 @@ def test_coulomb_in_one_direction_motion_is_ambiguous_with_a_load():
     report = diagnose(_by_hand(x, 0.4 * np.ones_like(t))).report
     assert report["effects"] == []
     assert [sorted(entry["ids"]) for entry in report["ambiguous"]] == [["coulomb_friction", "load_force"]]
+
+
+def test_a_step_in_one_direction_motion_leaves_the_friction_whole_in_the_model(tmp_path):
+    """The step's free level is collinear with the Coulomb column when the motion never reverses; it is used
+    for the step's size only, so the model keeps all of the friction (it had half, the rest in an unreported level)."""
+    rate = 1000.0
+    t = np.arange(int(12 * rate)) / rate
+    v = 0.01 * (2 + np.sin(2 * np.pi * 0.37 * t) + 0.5 * np.sin(2 * np.pi * 1.1 * t + 1))  # always forward
+    x = np.cumsum(v) / rate
+    result = diagnose(_by_hand(x, 0.4 + 0.3 * (t >= 4.0)))
+    effects = {e["id"]: e["parameters"] for e in result.report["effects"]}
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.3, rel=0.05)
+    model = {e["id"]: e["parameters"] for e in result.model_effects}
+    level = model.get("coulomb_friction", {}).get("Fc_N", 0.0) - model.get("load_force", {}).get("F_N", 0.0)
+    assert level == pytest.approx(0.4, rel=0.05)
 
 
 def test_a_foreign_delay_is_reported_as_lag_or_delay_not_as_an_effect():

@@ -680,16 +680,21 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
     fit_rows = (is_real if held is None else train) if sim is None or paired is not None else (train | (is_real & ~test) if held is None else train)
-    # a step is a change of level: its size is estimated with the level before it free, unless a load (or a
-    # spring with its rest position) already holds that level; the level itself is a load too small to report
-    levels = {t.id for t in accepted if t.id == "load_force" or (t.id == "position_spring" and t.columns.shape[1] > 1)}
-    parameter_design = design
-    if any(t.id == "step_disturbance" for t in accepted) and not levels:
-        parameter_design = np.column_stack([design, -recording_rows])
-    all_coefficients, all_residual = _fit(parameter_design[fit_rows], target[fit_rows])
-    covariance = _hac_covariance(parameter_design[fit_rows], all_residual)
+    all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
+    covariance = _hac_covariance(design[fit_rows], all_residual)
+    parameter_residual = target - design @ all_coefficients
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
-    blocks = np.split(all_coefficients[:design.shape[1]], split_points[:-1])
+    ids = [t.id for t in accepted]
+    if "step_disturbance" in ids and not {"load_force", "position_spring"} & set(ids):
+        # a step is a change of level: its size (and only its size) is taken from a fit with the level before it
+        # free, unless a load or a spring with its rest position holds that level; the level itself is a load
+        # too small to report (and in one-direction motion it would take a share of the Coulomb friction)
+        step = np.arange(split_points[ids.index("step_disturbance")], split_points[ids.index("step_disturbance") + 1])
+        levelled = np.column_stack([design, -recording_rows])[fit_rows]
+        c, r = _fit(levelled, target[fit_rows])
+        all_coefficients[step] = c[step]
+        covariance[np.ix_(step, step)] = _hac_covariance(levelled, r)[np.ix_(step, step)]
+    blocks = np.split(all_coefficients, split_points[:-1])
     context = {"coefficients": blocks[1:], "mass": mass_estimate}
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
@@ -734,9 +739,10 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     real_rows = is_real
     final_residual = rows.force - augmented_prediction
     reference_rms = _rms(final_residual[~is_real]) if sim is not None and paired is None else None
-    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, reference_rms,
-                               recording_rows > 0)
-    locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted)
+    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, recording_rows > 0,
+                               parameter_residual, reference_rms)
+    locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted,
+                     recording_rows > 0)
     fit = {}
     for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
         tr, te = train & real_rows, test & real_rows
@@ -948,7 +954,7 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     # the spring is tried with its rest position at the mean position, as its candidate is built: a rest
     # position away from the mean is a constant, which is load_force by convention
     simple = _single_columns(rows, real.astype(float), float(np.mean(rows.x[train & real])))
-    if not with_sim:  # mass and force gain are nominal columns there, not candidates
+    if not with_sim:  # mass and force gain are candidates only against --sim
         simple = {k: v for k, v in simple.items() if k not in ("mass_change", "force_gain")}
     positive = ("coulomb_friction", "position_spring")
     y = target[train]
@@ -1002,11 +1008,15 @@ def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
     return edges, means, counts, index
 
 
-def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms=None, recording=None) -> list:
-    """What the final residual still holds, by frequency, position, velocity and time, in N; a step in time is
-    looked for on the rows of ``recording`` (the recording's own, in time order; all of ``mask`` when None)."""
+def _unexplained(rows, residual, mask, threshold, force_rms, rate, recording, step_residual,
+                 reference_rms=None) -> list:
+    """What the final ``residual`` (N,) still holds on the rows of ``mask``, by frequency, position, velocity and
+    time, in N. Time is looked at on the rows of ``recording`` (the recording's own, in time order; a --validate
+    recording has its own clock): a drift in the final residual, and a step in ``step_residual``, the residual of
+    the fit on all the recording's rows (the training fit's error on held-out rows would read as a step)."""
     r = residual[mask]
     t, x, v = rows.t[mask], rows.x[mask], rows.v[mask]
+    own = recording[mask]
     out = []
     n_eff = _effective_samples(r)
     # frequency: the strongest narrow peak of the residual spectrum
@@ -1022,30 +1032,31 @@ def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms
                         "explanation": "a narrow peak of the residual spectrum: a resonance (flexible load, lightly "
                                        "damped mode) or an oscillation no catalogue term explains"})
     # time: drift of an offset, of the friction level or of the viscous friction
-    centred = t - t.mean()
-    drift = np.column_stack([centred, centred * _sign(v, rows.velocity_floor), centred * v])
-    c, rr = _fit(np.column_stack([np.ones_like(t), drift]), r)
+    t_own, v_own = t[own], v[own]
+    centred = t_own - t_own.mean()
+    drift = np.column_stack([centred, centred * _sign(v_own, rows.velocity_floor), centred * v_own])
+    c, rr = _fit(np.column_stack([np.ones_like(t_own), drift]), r[own])
     contribution = drift @ c[1:]
-    cov = _hac_covariance(np.column_stack([np.ones_like(t), drift]), rr)[1:, 1:]
+    cov = _hac_covariance(np.column_stack([np.ones_like(t_own), drift]), rr)[1:, 1:]
     try:
         wald = float(c[1:] @ np.linalg.solve(cov, c[1:]))
     except np.linalg.LinAlgError:
         wald = 0.0
     if _rms(contribution) >= threshold and wald > stats.chi2.ppf(0.99, 3):
         kind = ["an offset", "the friction level", "the viscous friction"][int(np.argmax(np.abs(c[1:]) * drift.std(axis=0)))]
-        out.append({"where": f"time: {t[0]:.3g}–{t[-1]:.3g} s, slow drift", "rms_N": _rms(contribution),
+        out.append({"where": f"time: {t_own[0]:.3f}–{t_own[-1]:.3f} s, slow drift", "rms_N": _rms(contribution),
                     "explanation": f"the residual changes steadily over the run, mostly with {kind}: "
                                    "friction or a load that drifts (not a catalogue effect)"})
-        r = rr + c[0]
+        r = r.copy()
+        r[own] = rr + c[0]
     # time: a step that no accepted step disturbance explains (in the held-out part, where the training part
     # cannot fit it, or one that failed the selection's tests)
-    own = np.ones(r.size, bool) if recording is None else recording[mask]
-    step = _change_point(t[own], v[own], r[own], rows.velocity_floor)
+    step = _change_point(t_own, v_own, step_residual[mask][own], rows.velocity_floor)
     if step is not None:
-        after = float(np.mean(t[own] >= step[0]))
+        after = float(np.mean(t_own >= step[0]))
         size = abs(step[1]) * math.sqrt(after * (1 - after))
         if size >= threshold:
-            out.append({"where": f"time: a step at {step[0]:.3g} s", "t_s": step[0], "command_step_N": step[1],
+            out.append({"where": f"time: a step at {step[0]:.3f} s", "t_s": step[0], "command_step_N": step[1],
                         "rms_N": size,
                         "explanation": "the residual's level changes at one instant, and no step disturbance in the "
                                        "model explains it (it falls in the held-out part, where the training part "
@@ -1072,13 +1083,15 @@ def _unexplained(rows, residual, mask, threshold, force_rms, rate, reference_rms
     return out
 
 
-def _locate(rows, residual, mask, info, force_rms, data, accepted) -> dict:
-    """Where the nominal model's residual lives: the strongest signatures, with numbers."""
-    r, t, x, v, F = residual[mask], rows.t[mask], rows.x[mask], rows.v[mask], rows.force[mask]
+def _locate(rows, residual, mask, info, force_rms, data, accepted, recording) -> dict:
+    """Where the nominal model's residual lives: the strongest signatures, with numbers (in time on the rows of
+    ``recording``, the recording's own: a --validate recording has its own clock)."""
+    r, x, v, F = residual[mask], rows.x[mask], rows.v[mask], rows.force[mask]
     out = {"residual_rms_N": _rms(r), "force_rms_N": force_rms}
-    window = max(1.0, (t[-1] - t[0]) / 20)
-    starts = np.arange(t[0], t[-1], window)
-    rms = [(_rms(r[(t >= s) & (t < s + window)]), s) for s in starts]
+    r_own, t_own = residual[recording], rows.t[recording]
+    window = max(1.0, (t_own[-1] - t_own[0]) / 20)
+    starts = np.arange(t_own[0], t_own[-1], window)
+    rms = [(_rms(r_own[(t_own >= s) & (t_own < s + window)]), s) for s in starts]
     rms.sort(reverse=True)
     out["time"] = [{"from_s": float(s), "to_s": float(s + window), "rms_N": float(value)} for value, s in rms[:3]]
     reversal = np.abs(v) < 0.05 * np.percentile(np.abs(v), 95)
