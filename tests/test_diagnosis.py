@@ -259,6 +259,18 @@ def test_the_force_held_at_rest_under_pid_is_no_stribeck_hump():
     assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.14, rel=0.1)
 
 
+def test_the_force_held_at_the_stops_is_no_spring():
+    """Back and forth between 0 and 20 mm, the loop's friction compensation stays held at each end by the
+    static friction: +F at one end, −F at the other, a spring centred between them unless the friction has
+    a column for the force held at rest (before: a 8.7 N/m spring at 9.9 mm beside the friction)."""
+    effect = Effect("stribeck_friction", {"Fc_N": 0.133, "Fs_N": 0.24, "vs_m_s": 0.0085})
+    report = diagnose(_generic_friction_run("pid+ff", effect, rate_hz=1000.0)).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert "position_spring" not in effects
+    assert set(effects) == {"stribeck_friction"}
+    assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(0.133, rel=0.1)
+
+
 def test_stribeck_seen_through_the_dip_the_filter_leaves_at_sharp_reversals():
     """At a fast reversal the filtered force rounds the friction's step, which reads as a dip of the friction
     near rest; the Stribeck velocity is searched among humps (Fs > Fc) only, or the dip hides the hump

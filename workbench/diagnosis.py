@@ -277,6 +277,8 @@ class _Rows:
     velocity_floor: float
     #: the filter cut-off of the recording (Hz): a ripple shows only where the motion crosses it slower
     cutoff_hz: float
+    #: at rest (|v| below the velocity floor), the direction of the last motion, else 0
+    held_direction: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
 
@@ -285,7 +287,17 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
     v = cat("v")
     floor = 0.005 * float(np.percentile(np.abs(v), 99))
-    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz)
+    held = np.concatenate([_held_direction(p.v, floor) for p in parts])
+    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held)
+
+
+def _held_direction(v: np.ndarray, floor: float) -> np.ndarray:
+    """(N,) at the rows at rest (|v| < floor), the sign of the last velocity beyond it (0 before any motion);
+    0 where the axis moves."""
+    moving = np.abs(v) >= floor
+    last = np.maximum.accumulate(np.where(moving, np.arange(v.size), -1))
+    direction = np.where(last >= 0, np.sign(v[np.maximum(last, 0)]), 0.0)
+    return np.where(moving, 0.0, direction)
 
 
 def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude: list) -> tuple | None:
@@ -342,9 +354,20 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
     sgn = _sign(rows.v, floor)
     terms = []
     if "coulomb_friction" not in names and "stribeck_friction" not in names:
-        terms.append(Term("coulomb_friction", single["coulomb_friction"][:, None], lambda c, _: {"Fc_N": c[0]},
+        # at the stops the static friction keeps the force the loop pushed last (an integrator's friction
+        # compensation): its own column, where the data tell it from a constant load, or it reads as a spring
+        # or a load at the stops (in one-direction motion the held force is one more constant)
+        columns = single["coulomb_friction"][:, None]
+        mask = train & real
+        held = rows.held_direction * on
+        if np.any(held[mask]):
+            # told from a load: with the sliding sign, the held direction must not make up a constant
+            _, r = _fit(np.column_stack([single["coulomb_friction"], held])[mask], on[mask])
+            if float(r @ r) > (1 - AMBIGUITY_SHARE) * float(on[mask] @ on[mask]):
+                columns = np.column_stack([columns, held])
+        terms.append(Term("coulomb_friction", columns, lambda c, _: {"Fc_N": c[0]},
                           "velocity: a step of the force at every reversal",
-                          "a force of constant size opposing the motion (dry friction)"))
+                          "a force of constant size opposing the motion (dry friction)", essential=(0,)))
     if "coulomb_friction" in names and "stribeck_friction" not in names:
         # a Stribeck effect lives at low speed: vs is searched below STRIBECK_SPEED_SHARE of the median speed of
         # motion (a friction-speed curve bent at operating speeds is outside the catalogue: it stays unexplained)
