@@ -3,7 +3,8 @@ parameter errors against the issue's targets.
 
 Runs only with ``WORKBENCH_BLIND=1`` (94 cases generated and diagnosed in about 2.5 min), e.g.
 ``WORKBENCH_BLIND=1 python -m pytest tests/test_blind_diagnosis.py -s``; ``.ci/run`` can run it as its
-own step after the tests. Targets: of the effects whose share of the RMS force command is at least
+own step after the tests. ``WORKBENCH_BLIND_SEED=N`` draws the cases from seed N instead of 0 (another
+draw of the same generator, to see that a result is not the draw's). Targets: of the effects whose share of the RMS force command is at least
 5 %, at least 95 % found and named; no catalogue effect on any null case; magnitudes (Fc, Fs,
 amplitude, F, k; dM and gain − 1 against --sim) within 10 %, periods within 3 %, delays within half a
 sample, x0 within 10 % of the travel. On a generic (foreign) axis without --sim the force-like
@@ -49,7 +50,7 @@ def results():
     from workbench.concealed import blind, generate_cases
 
     rows = []
-    for case in generate_cases(0):
+    for case in generate_cases(int(os.environ.get("WORKBENCH_BLIND_SEED", "0"))):
         # the --sim is the user's own simulation of the nominal model: its metadata (the model) stays
         report = diagnosis.diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording,
                                     train_fraction=0.6).report
