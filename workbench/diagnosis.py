@@ -351,7 +351,6 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
     on = real.astype(float)  # candidate terms act on the real rows only (zero on the simulation's)
     centre = float(np.mean(rows.x[train & real]))
     single = _single_columns(rows, on, centre)
-    sgn = _sign(rows.v, floor)
     terms = []
     if "coulomb_friction" not in names and "stribeck_friction" not in names:
         # at the stops the static friction keeps the force the loop pushed last (an integrator's friction
@@ -383,7 +382,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             ratio = grid[1] / grid[0]
             for _ in range(2):  # the grid, then a finer one around its best point
                 for vs in grid:
-                    column = ((np.exp(-(rows.v / vs) ** 2) * sgn * sliding) * on)[:, None]
+                    column = (np.exp(-(rows.v / vs) ** 2) * sliding * single["coulomb_friction"])[:, None]
                     c, r = _fit(column[train], residual[train])
                     ssr = float(r @ r)
                     # only a hump above the sliding level (Fs > Fc) is physical: a dip near rest is the filter's
@@ -712,7 +711,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         # a step is a change of level: its size (and only its size) is taken from a fit with the level before it
         # free, unless a load or a spring with its rest position holds that level; the level itself is a load
         # too small to report (and in one-direction motion it would take a share of the Coulomb friction)
-        step = np.arange(split_points[ids.index("step_disturbance")], split_points[ids.index("step_disturbance") + 1])
+        position = ids.index("step_disturbance")
+        step = np.arange(split_points[position], split_points[position + 1])
         levelled = np.column_stack([design, -recording_rows])[fit_rows]
         c, r = _fit(levelled, target[fit_rows])
         all_coefficients[step] = c[step]
