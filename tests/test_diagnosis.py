@@ -173,7 +173,34 @@ def test_foreign_ripple_period_is_refined_to_one_term():
     effects = [e for e in diagnose(rippled).report["effects"] if e["id"] == "force_ripple"]
     assert len(effects) == 1  # no side bands taken for further ripples
     assert effects[0]["parameters"]["period_m"] == pytest.approx(3.7e-3, rel=0.01)
-    # (the amplitude is lowered by the 50 Hz filter where the motion crosses the ripple fast: not checked here)
+    assert effects[0]["parameters"]["amplitude_N"] == pytest.approx(0.4, rel=0.03)
+
+
+def test_a_ripple_crossed_faster_than_the_filter_passes_keeps_its_amplitude():
+    """A 1 mm ripple: on 55 % of the rows the motion crosses it faster than the 50 Hz filter passes, and the
+    filtered force there holds none of it; the ripple's columns carry the filter's gain, so the amplitude is
+    not pulled down (it was, when the columns held the ripple on every row)."""
+    t, x = _two_sines()
+    effects = [e for e in diagnose(_by_hand(x, 0.3 * np.sin(2 * np.pi * x / 1e-3))).report["effects"]]
+    assert [e["id"] for e in effects] == ["force_ripple"]
+    assert effects[0]["parameters"]["period_m"] == pytest.approx(1e-3, rel=0.01)
+    assert effects[0]["parameters"]["amplitude_N"] == pytest.approx(0.3, rel=0.05)
+
+
+def test_a_ripple_beside_a_spring_is_refined_once_the_spring_is_in():
+    """Four periods in the travel and a spring: the ripple is chosen first, and its period, refined without the
+    spring, was off enough to leave side bands taken for two more ripples. It is refined again beside the
+    terms chosen after it, within the spectrum's resolution (period / travel) rather than ±5 %."""
+    rate = 1000.0
+    t = np.arange(int(15 * rate)) / rate
+    x = 0.008 * np.sin(2 * np.pi * 0.4 * t) + 0.004 * np.sin(2 * np.pi * 1.1 * t + 1.0)  # a travel of about 22 mm
+    period = np.ptp(x) / 4
+    report = diagnose(_by_hand(x, 0.2 * np.sin(2 * np.pi * x / period + 0.5) + 30.0 * x)).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert sorted(e["id"] for e in report["effects"]) == ["force_ripple", "position_spring"]
+    assert effects["force_ripple"]["period_m"] == pytest.approx(period, rel=0.01)
+    assert effects["force_ripple"]["amplitude_N"] == pytest.approx(0.2, rel=0.05)
+    assert effects["position_spring"]["k_N_per_m"] == pytest.approx(30.0, rel=0.05)
 
 
 def test_foreign_load_on_a_sine_away_from_zero_is_not_taken_for_a_spring():
@@ -227,8 +254,9 @@ def test_foreign_step_beside_a_drifting_offset_is_found():
     effects = {e["id"]: e for e in report["effects"]}
     assert "step_disturbance" in effects
     assert effects["step_disturbance"]["parameters"]["t_s"] == pytest.approx(4.0, abs=0.05)
-    # the drift is not in the model: the step's size takes a share of it
-    assert effects["step_disturbance"]["parameters"]["F_N"] == pytest.approx(-0.5, rel=0.3)
+    # the drift is not in the model, but it is fitted beside the effects as a nuisance: the step's size is its own
+    # (without the nuisance it took a share of the drift, up to 30 %)
+    assert effects["step_disturbance"]["parameters"]["F_N"] == pytest.approx(-0.5, rel=0.02)
     assert any(entry["where"].startswith("time:") for entry in report["unexplained"])
 
 
@@ -300,15 +328,36 @@ def test_a_step_is_sized_as_a_change_of_level():
     assert effects["step_disturbance"]["t_s"] == pytest.approx(6.0, abs=0.05)
 
 
-def test_step_in_the_held_out_part_is_reported_unexplained_where_it_happens():
+def test_a_step_after_the_training_part_is_named_by_blocked_validation():
+    """Terms are accepted on time blocks held out in turn, not on one split: a step after the split at 9 s is
+    named and sized (a single held-out part could not have tested it)."""
     t, x = _two_sines()
-    # a load of −0.5 N from t = 12 s, after the training part (the first 60 %, to 9 s) has ended
     report = diagnose(_by_hand(x, 0.5 * (t >= 12.0)), train_fraction=0.6).report
-    assert "step_disturbance" not in {e["id"] for e in report["effects"]}
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"step_disturbance"}
+    assert effects["step_disturbance"]["t_s"] == pytest.approx(12.0, abs=0.05)
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.5, rel=0.05)
+
+
+@pytest.mark.parametrize("t_s", [0.4, 14.5])
+def test_a_step_near_an_end_of_the_recording_is_placed(t_s):
+    """The change-point scan reaches to within 1 % of the rows of each end; a step it finds pinned at the end of
+    its scan is not placed there (it was, with the wrong size)."""
+    t, x = _two_sines()
+    effects = {e["id"]: e["parameters"] for e in diagnose(_by_hand(x, 0.5 * (t >= t_s))).report["effects"]}
+    assert effects["step_disturbance"]["t_s"] == pytest.approx(t_s, abs=0.05)
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.5, rel=0.05)
+
+
+def test_a_second_step_is_reported_unexplained_where_it_happens():
+    """The catalogue's step disturbance is one step: a second one is reported as unexplained, with its time and size."""
+    t, x = _two_sines()
+    report = diagnose(_by_hand(x, 0.5 * (t >= 4.0) + 0.4 * (t >= 11.0))).report
+    assert "step_disturbance" in {e["id"] for e in report["effects"]}
     steps = [entry for entry in report["unexplained"] if entry["where"].startswith("time: a step")]
     assert len(steps) == 1
-    assert steps[0]["t_s"] == pytest.approx(12.0, abs=0.05)
-    assert steps[0]["command_step_N"] == pytest.approx(0.5, rel=0.1)
+    assert steps[0]["t_s"] == pytest.approx(11.0, abs=0.05)
+    assert steps[0]["command_step_N"] == pytest.approx(0.4, rel=0.1)
 
 
 def test_an_accepted_step_is_not_reported_again_as_unexplained():
@@ -361,6 +410,8 @@ def test_a_step_in_one_direction_motion_leaves_the_friction_whole_in_the_model(t
     result = diagnose(_by_hand(x, 0.4 + 0.3 * (t >= 4.0)))
     effects = {e["id"]: e["parameters"] for e in result.report["effects"]}
     assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.3, rel=0.05)
+    # a spring (the position grows steadily) stood in for the step until the step came in; it is dropped then
+    assert "position_spring" not in effects
     model = {e["id"]: e["parameters"] for e in result.model_effects}
     level = model.get("coulomb_friction", {}).get("Fc_N", 0.0) - model.get("load_force", {}).get("F_N", 0.0)
     assert level == pytest.approx(0.4, rel=0.05)
@@ -383,3 +434,24 @@ def test_a_foreign_delay_is_reported_as_lag_or_delay_not_as_an_effect():
     assert len(entries) == 1 and entries[0]["lag_s"] == pytest.approx(delay, abs=0.5 / rate)
     plain = diagnose(_by_hand(x, np.zeros_like(t))).report  # no delay: nothing beyond the hold's half sample
     assert not [entry for entry in plain["ambiguous"] if "command_delay" in entry["ids"]]
+
+
+def test_a_column_the_nominal_model_already_holds_is_not_a_term():
+    """On a sine the position is the acceleration scaled: a spring's slope there is mostly the refitted mass.
+    Where the motion departs a little from a sine, the slope can still pass the other tests, on whatever it fits
+    (on seed 1 of the blind suite it came out at 81 N/m and took a load's place); it is not accepted. On two
+    sines of like size the same spring is."""
+    from workbench.diagnosis import Term, _baseline, _trial
+
+    for second, accepted in ((0.0001, False), (0.004, True)):  # the design holds 99.7 % and 45 % of the slope
+        t = np.arange(6000) / 500.0
+        x = 0.01 * np.sin(2 * np.pi * 1.2 * t) + second * np.sin(2 * np.pi * 3.1 * t)
+        v = np.gradient(x, t)
+        a = np.gradient(v, t)
+        design = np.column_stack([a, v])
+        target = 2.0 * a + 5.0 * v + 30.0 * x + 0.01 * np.random.default_rng(1).standard_normal(t.size)
+        spring = Term("position_spring", x[:, None], lambda c, _: {"k_N_per_m": c[0]}, "", "")
+        train = np.ones(t.size, bool)
+        folds = [np.arange(t.size) // 1200 == k for k in range(5)]
+        result = _trial(spring, design, [], 2, target, train, folds, 0.01, _baseline(design, target, train, folds))
+        assert (result is not None) == accepted, second

@@ -4,8 +4,9 @@ The method (docs/diagnosis.md) is inverse dynamics on filtered, decimated data: 
 one axis is written as ``F = M·a + B·v + c_lag·jerk + Σ terms`` with every term linear in its
 coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocity, a step time — are
 searched on a grid or by a spectrum and then held). Candidates of the effect catalogue
-(:mod:`workbench.effects`) are added by forward selection; a term is accepted only when it lowers the
-held-out error (a split that respects time, or another recording), lowers an information criterion
+(:mod:`workbench.effects`) are added by forward selection, and dropped again when a later term makes them
+redundant; a term is accepted only when it lowers the held-out error (time blocks of the recording held out
+in turn, or another recording), lowers an information criterion
 computed with the effective number of samples of the correlated residual, is larger than its
 Newey–West (HAC) 95 % interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
 What remains is described as unexplained residual (frequency, position, velocity, time) in N.
@@ -36,6 +37,9 @@ __all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "Kinema
 MINIMUM_FORCE_SHARE = 0.02
 #: a candidate that, in an accepted term's stead, explains this share of what the term explains cannot be told from it
 AMBIGUITY_SHARE = 0.9
+#: a candidate whose tested columns the design already explains to this share (of their sum of squares) is not a
+#: term: a variance inflation of 100, a tenfold interval (a spring's slope on a sine is the refitted mass)
+COLLINEAR_SHARE = 0.99
 #: shortest recording, in samples of the decimated data, and in seconds
 MINIMUM_ROWS = 200
 MINIMUM_DURATION_S = 2.0
@@ -49,11 +53,17 @@ STRIBECK_SPEED_SHARE = 0.25
 #: a narrow spectral peak of the final residual is reported from this frequency up (slower: the motion's own period)
 MINIMUM_PEAK_HZ = 2.0
 MAX_RIPPLES = 4
+#: a ripple is sought with at least this many periods in the travel (fewer cannot be told from a smooth
+#: function of position: a spring, a load, the refitted mass on a sine)
+MINIMUM_RIPPLE_PERIODS = 2.5
 #: a ripple's period is refined by least squares within this share of its spectral peak
 RIPPLE_SEARCH_SHARE = 0.05
 #: a --sim is compared sample by sample when its position agrees with the recording's to this share of the
 #: recording's position spread (RMS): the same experiment, the effects concealed by the loop
 PAIRED_POSITION_SHARE = 0.05
+#: without --validate, terms are accepted on blocked cross-validation: the recording in this many contiguous
+#: blocks, each held out in turn (a single split leaves a step near it, or after it, untestable)
+VALIDATION_BLOCKS = 5
 #: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
 CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
               "mass_change", "command_delay", "force_gain", "step_disturbance")
@@ -302,16 +312,19 @@ def _held_direction(v: np.ndarray, floor: float) -> np.ndarray:
 
 def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude: list) -> tuple | None:
     """The period (m) of the strongest sinusoid of ``residual`` against position (least-squares spectrum
-    over moving samples), or None. Periods shorter than what the filter passes at the typical speed are skipped."""
+    over moving samples), or None. Periods the filter does not pass (gain ½) on at least a third of the moving
+    samples are skipped: such a ripple is seen only at the slowest rows, where anything else near rest fits it."""
     moving = mask & (np.abs(rows.v) > 5 * rows.velocity_floor)
     if np.count_nonzero(moving) < 50:
         return None
     x, r = rows.x[moving], residual[moving] - residual[moving].mean()
     span = float(np.ptp(x))
-    shortest = max(2.5 * float(np.percentile(np.abs(rows.v[moving]), 10)) / rows.cutoff_hz, span / 100, 1e-5)
-    if span < 2 * shortest:
+    speed = np.abs(rows.v[moving])
+    shortest = max(2.5 * float(np.percentile(speed, 10)) / rows.cutoff_hz, float(np.percentile(speed, 100 / 3)) / rows.cutoff_hz,
+                   span / 100, 1e-5)
+    if span < MINIMUM_RIPPLE_PERIODS * shortest:
         return None
-    periods = np.geomspace(shortest, span / 1.5, 800)
+    periods = np.geomspace(shortest, span / MINIMUM_RIPPLE_PERIODS, 800)
     chunk = 100
     power = np.empty(periods.size)
     speeds = np.abs(rows.v[moving])
@@ -321,11 +334,11 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
         visible = speeds[None, :] < 0.4 * cutoff * block  # the ripple's time frequency passes the filter
         phase = np.exp(-2j * np.pi * x[None, :] / block) * visible
         power[start:start + chunk] = np.abs(phase @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
-    for period in exclude:
-        power[np.abs(np.log(periods / period)) < 0.03] = 0.0
+    for period in exclude:  # an accepted ripple, to the spectrum's resolution (period / travel)
+        power[np.abs(np.log(periods / period)) < max(0.03, period / span)] = 0.0
     best = int(np.argmax(power))
-    if power[best] <= 0:
-        return None
+    if power[best] <= 0 or best in (0, periods.size - 1):
+        return None  # none, or pinned at an end of the search: no peak inside it
     # refine on a fine grid around the peak
     fine = np.linspace(periods[max(best - 2, 0)], periods[min(best + 2, periods.size - 1)], 60)
     visible = speeds[None, :] < 0.4 * cutoff * fine[:, None]
@@ -344,8 +357,9 @@ def _single_columns(rows: _Rows, on: np.ndarray, centre: float) -> dict:
 
 
 def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: list, *, with_sim: bool,
-                real: np.ndarray, step_rows: np.ndarray | None = None) -> list:
-    """The terms to try next, given the current residual."""
+                real: np.ndarray, step_rows: np.ndarray | None = None, dropped: tuple = ()) -> list:
+    """The terms to try next, given the current residual; none of the ``dropped`` ones (ids, and ripples by
+    period)."""
     names = [term.id for term in accepted]
     floor = rows.velocity_floor
     on = real.astype(float)  # candidate terms act on the real rows only (zero on the simulation's)
@@ -422,7 +436,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                               "a spring to the frame (cable carrier) with its rest position", essential=(0,)))
     ripples = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
     if len(ripples) < MAX_RIPPLES:
-        found = _spatial_period(rows, residual, train & real, ripples)
+        found = _spatial_period(rows, residual, train & real, ripples + [p for p in dropped if isinstance(p, float)])
         if found is not None:
             terms.append(_ripple_term(rows, found[0], on))
     if with_sim and "mass_change" not in names:
@@ -446,9 +460,17 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
     return terms
 
 
+def _ripple_columns(x: np.ndarray, v: np.ndarray, period: float, cutoff_hz: float) -> np.ndarray:
+    """(N, 2) sin and cos of 2π x / period (m), each row scaled by the gain the force's zero-phase Butterworth
+    filter has at the ripple's time frequency |v| / period: a ripple crossed faster than the filter passes is
+    not in the filtered force, and a column that kept it there would pull the amplitude down."""
+    angle = 2 * np.pi * x / period
+    gain = 1.0 / (1.0 + (np.abs(v) / (period * cutoff_hz)) ** 8)
+    return np.column_stack([np.sin(angle), np.cos(angle)]) * gain[:, None]
+
+
 def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
-    angle = 2 * np.pi * rows.x / period
-    columns = np.column_stack([-np.sin(angle), -np.cos(angle)]) * on[:, None]
+    columns = -_ripple_columns(rows.x, rows.v, period, rows.cutoff_hz) * on[:, None]
 
     def parameters(c, _):
         return {"period_m": period, "amplitude_N": float(math.hypot(c[0], c[1])),
@@ -460,23 +482,29 @@ def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
 
 
 def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarray, train: np.ndarray,
-                   on: np.ndarray) -> Term:
+                   on: np.ndarray, avoid: tuple = ()) -> Term:
     """The ripple's period moved to the least training error of the whole design (a local search within
-    ±RIPPLE_SEARCH_SHARE of the spectral peak, then around the best point): an error of the period leaves
-    side bands in the residual that would otherwise be taken for further ripples."""
+    ±RIPPLE_SEARCH_SHARE of the spectral peak, or within the spectrum's resolution, period / travel, when that
+    is wider; then around the best point), not to within that resolution of the periods ``avoid`` (the other
+    ripples): an error of the period leaves side bands in the residual that would otherwise be taken for
+    further ripples."""
     period = term.shape["period_m"]
-    x, X, y = rows.x[train], design[train], target[train]
+    x, v, X, y = rows.x[train], rows.v[train], design[train], target[train]
     weight = on[train][:, None]
+    travel = max(float(np.ptp(x)), period)
+    half = max(RIPPLE_SEARCH_SHARE, period / travel)
 
     def error(p):
-        angle = 2 * np.pi * x / p
-        trial = np.column_stack([X, np.column_stack([np.sin(angle), np.cos(angle)]) * weight])
+        if any(abs(math.log(p / q)) < max(0.03, 0.5 * q / travel) for q in avoid):
+            return math.inf
+        trial = np.column_stack([X, _ripple_columns(x, v, p, rows.cutoff_hz) * weight])
         _, r = _fit(trial, y)
         return float(r @ r)
-    half = RIPPLE_SEARCH_SHARE
     for _ in range(3):
         grid = period * np.linspace(1 - half, 1 + half, 21)
-        period = float(grid[int(np.argmin([error(p) for p in grid]))])
+        errors = [error(p) for p in grid]
+        if np.isfinite(min(errors)):
+            period = float(grid[int(np.argmin(errors))])
         half /= 10
     return _ripple_term(rows, period, on)
 
@@ -498,15 +526,13 @@ def _change_point(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: flo
     after = n - k
     with np.errstate(divide="ignore", invalid="ignore"):
         gain = tail**2 * n / (np.maximum(k, 1) * np.maximum(after, 1))
-    margin = max(5, n // 20)
+    margin = max(10, n // 100)
     gain[:margin] = 0
     gain[-margin:] = 0
     best = int(np.argmax(gain))
-    if gain[best] <= 0:
-        return None
-    centred = t - t.mean()
-    joint = np.column_stack([centred, centred * _sign(v, floor), centred * v,
-                             (t >= t[best]).astype(float) - (t >= t[best]).mean()])
+    if gain[best] <= 0 or best in (margin, n - margin - 1):
+        return None  # none, or pinned at the end of the scan: a step too near an end to be placed
+    joint = np.column_stack([_drift_columns(t, v, floor), (t >= t[best]).astype(float) - (t >= t[best]).mean()])
     c, rj = _fit(joint, r)
     variance = _hac_covariance(joint, rj)[-1, -1]
     if not (variance > 0 and c[-1] ** 2 / variance > stats.chi2.ppf(0.99, 1)):
@@ -683,27 +709,52 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     shared = []
     if sim is not None and paired is None:
         sim_only = ~is_real
-        shared = _select(rows, target, base, sim_only & train, np.zeros_like(train), np.ones_like(train), threshold,
+        shared = _select(rows, target, base, sim_only & train, [], np.ones_like(train), threshold,
                          with_sim=True, only=("force_ripple", "mass_change", "force_gain", "coulomb_friction",
-                                              "stribeck_friction", "load_force", "position_spring"), use_test=False)
-        base = np.column_stack([base] + [t.columns for t in shared]) if shared else base
+                                              "stribeck_friction", "load_force", "position_spring"))
+        # a shared ripple (the table's look-up error) is sized in each recording on its own: the table's error
+        # depends on the force it is asked for, and so differs between runs at another force level
+        base = np.column_stack([base] + [np.column_stack([t.columns * is_real[:, None], t.columns * ~is_real[:, None]])
+                                         if t.id == "force_ripple" else t.columns for t in shared])
         base_names += [f"shared_{t.id}" for t in shared]
 
     nominal_train_fit, _ = _fit(base[train], target[train])
     nominal_prediction = known + base @ nominal_train_fit
-    accepted = _select(rows, target, base, train & is_real if sim is None else train, test, is_real, threshold,
-                       with_sim=sim is not None, only=None, use_test=True, step_rows=recording_rows)
+    if held is None:
+        # terms are chosen on all the recording's rows, each of VALIDATION_BLOCKS time blocks held out in turn;
+        # the split at train_fraction is kept for the reported fit numbers
+        selection, folds = train | test, []
+        for block in np.array_split(np.arange(real.t.size), VALIDATION_BLOCKS):
+            fold = np.zeros(train.size, bool)
+            fold[block] = True
+            folds.append(fold)
+    else:
+        selection, folds = train, [test]
+    accepted = _select(rows, target, base, selection, folds, is_real, threshold, with_sim=sim is not None,
+                       only=None, step_rows=recording_rows)
     # ambiguity between accepted terms and the candidates they can be mistaken for
-    ambiguous = _ambiguities(rows, target, base, accepted, train & is_real if sim is None else train, is_real,
-                             sim is not None, 0 if nominal_info is None else None)
+    ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
+                             0 if nominal_info is None else None)
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
-    fit_rows = (is_real if held is None else train) if sim is None or paired is not None else (train | (is_real & ~test) if held is None else train)
+    fit_rows = selection
     all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
-    covariance = _hac_covariance(design[fit_rows], all_residual)
+    own = fit_rows & (recording_rows > 0)
+    drift = _drift(rows.t[own], rows.v[own], (target - design @ all_coefficients)[own], rows.velocity_floor, 0.0)
+    if drift is not None:
+        # a significant drift (outside the catalogue: reported as unexplained when it is large enough to matter)
+        # would bias the effects' sizes, however small: it is fitted beside them as an unreported nuisance
+        ramps = np.zeros((rows.t.size, 3))
+        ramps[own] = drift[2]
+        design_fit = np.column_stack([design, ramps])
+    else:
+        design_fit = design
+    c, all_residual = _fit(design_fit[fit_rows], target[fit_rows])
+    covariance = _hac_covariance(design_fit[fit_rows], all_residual)[:design.shape[1], :design.shape[1]]
+    all_coefficients = c[:design.shape[1]]
     parameter_residual = target - design @ all_coefficients
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
     ids = [t.id for t in accepted]
@@ -713,7 +764,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         # too small to report (and in one-direction motion it would take a share of the Coulomb friction)
         position = ids.index("step_disturbance")
         step = np.arange(split_points[position], split_points[position + 1])
-        levelled = np.column_stack([design, -recording_rows])[fit_rows]
+        levelled = np.column_stack([design_fit, -recording_rows])[fit_rows]
         c, r = _fit(levelled, target[fit_rows])
         all_coefficients[step] = c[step]
         covariance[np.ix_(step, step)] = _hac_covariance(levelled, r)[np.ix_(step, step)]
@@ -760,10 +811,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                          for n, v in nominal_info["effects"]] + model_effects
 
     real_rows = is_real
-    final_residual = rows.force - augmented_prediction
-    reference_rms = _rms(final_residual[~is_real]) if sim is not None and paired is None else None
-    unexplained = _unexplained(rows, final_residual, real_rows, threshold, force_rms, real.rate_hz, recording_rows > 0,
-                               parameter_residual, reference_rms)
+    reference_rms = _rms(parameter_residual[~is_real]) if sim is not None and paired is None else None
+    unexplained = _unexplained(rows, parameter_residual, real_rows, threshold, force_rms, real.rate_hz,
+                               recording_rows > 0, reference_rms)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted,
                      recording_rows > 0)
     fit = {}
@@ -886,61 +936,125 @@ def _model_parameters(name: str, values: dict) -> dict:
     return values
 
 
-def _select(rows, target, base, train, test, real, threshold, *, with_sim, only, use_test, step_rows=None) -> list:
-    """Forward selection of catalogue terms (see the module docstring for the four tests)."""
+def _held_out_ssr(design: np.ndarray, target: np.ndarray, rows: np.ndarray, folds: list) -> float:
+    """Sum over the held-out masks ``folds`` of the squared error on each, of a fit on ``rows`` outside it."""
+    total = 0.0
+    for fold in folds:
+        c, _ = _fit(design[rows & ~fold], target[rows & ~fold])
+        error = target[fold] - design[fold] @ c
+        total += float(error @ error)
+    return total
+
+
+def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows=None) -> list:
+    """Forward selection of catalogue terms, each round followed by a backward check: a term that no longer
+    passes the tests beside the terms chosen after it (a spring that stood in for a step) is dropped, and not
+    offered again. The tests (see the module docstring): size, BIC and HAC on the rows ``train``, the held-out
+    error on the masks ``folds`` (none: no held-out test)."""
     accepted: list = []
-    design = base
-    coefficients, residual = _fit(design[train], target[train])
+    dropped: set = set()  # ids, and the periods of dropped ripples (other ripples stay candidates)
+    for _ in range(MAX_TERMS):  # rounds of forward selection, ripple refinement and the backward check
+        accepted = _forward(accepted, rows, target, base, train, folds, real, threshold, with_sim=with_sim,
+                            only=only, step_rows=step_rows, dropped=dropped)
+        for index, term in enumerate(accepted):  # a ripple's period refined again beside the terms chosen after it
+            if term.id == "force_ripple":
+                others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
+                avoid = tuple(t.shape["period_m"] for j, t in enumerate(accepted) if j != index and t.id == "force_ripple")
+                accepted[index] = _refine_ripple(term, rows, others, target, train, real.astype(float), avoid)
+        for index, term in enumerate(accepted):  # backward: the first term that fails beside all the others
+            if any(other.completes == term.id for other in accepted):
+                continue
+            others = accepted[:index] + accepted[index + 1:]
+            without = np.column_stack([base] + [t.columns for t in others])
+            now = _baseline(without, target, train, folds)
+            if _trial(term, without, others, base.shape[1], target, train, folds, threshold, now) is None:
+                accepted = others
+                dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
+                break
+        else:
+            break
+    return accepted
+
+
+def _forward(accepted, rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows,
+             dropped) -> list:
+    """``accepted`` with the best passing candidate added, round after round, until none passes."""
+    accepted = list(accepted)
+    design = np.column_stack([base] + [t.columns for t in accepted])
+    coefficients, _ = _fit(design[train], target[train])
     full_residual = target - design @ coefficients
     while len(accepted) < MAX_TERMS:
-        n_eff = _effective_samples(residual)
-        bic_now = _bic(residual, design.shape[1], n_eff)
-        test_ssr_now = float(full_residual[test] @ full_residual[test]) if use_test else 0.0
         candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real,
-                                 step_rows=step_rows)
-        if only is not None:
-            candidates = [c for c in candidates if c.id in only]
-        best = None
-        for term in candidates:
-            trial = np.column_stack([design, term.columns])
-            c, r = _fit(trial[train], target[train])
-            if not np.all(np.isfinite(c)):
-                continue
-            k = term.columns.shape[1]
-            own = c[-k:]
-            tested = np.array(term.essential or range(k)) + (trial.shape[1] - k)
-            sized = np.r_[_columns_of(term.completes, accepted, base.shape[1]), tested]
-            contribution = trial[train][:, sized] @ c[sized]
-            if _rms(contribution) < threshold:
-                continue
-            if _bic(r, trial.shape[1], n_eff) >= bic_now:
-                continue
-            cov = _hac_covariance(trial[train], r)[np.ix_(tested, tested)]
-            try:
-                wald = float(c[tested] @ np.linalg.solve(cov, c[tested]))
-            except np.linalg.LinAlgError:
-                continue
-            if not wald > stats.chi2.ppf(0.95, tested.size):
-                continue
-            if not _physical(term, own):
-                continue
-            predicted = target - trial @ c
-            score = float(predicted[test] @ predicted[test]) if use_test else float(r @ r)
-            if use_test and not score < test_ssr_now * (1 - 1e-3):
-                continue
-            if best is None or score < best[0]:
-                best = (score, term, trial, c, r, predicted)
-        if best is None:
+                                 step_rows=step_rows, dropped=tuple(dropped))
+        candidates = [c for c in candidates if (only is None or c.id in only) and c.id not in dropped]
+        now = _baseline(design, target, train, folds)
+        trials = [(term, _trial(term, design, accepted, base.shape[1], target, train, folds, threshold, now))
+                  for term in candidates]
+        trials = [(result, term) for term, result in trials if result is not None]
+        if not trials:
             break
-        _, term, trial, coefficients, residual, full_residual = best
+        (_, trial, coefficients, _), term = min(trials, key=lambda pair: pair[0][0])
         if term.id == "force_ripple":
-            term = _refine_ripple(term, rows, design, target, train, real.astype(float))
+            avoid = tuple(t.shape["period_m"] for t in accepted if t.id == "force_ripple")
+            term = _refine_ripple(term, rows, design, target, train, real.astype(float), avoid)
             trial = np.column_stack([design, term.columns])
-            coefficients, residual = _fit(trial[train], target[train])
-            full_residual = target - trial @ coefficients
+            coefficients, _ = _fit(trial[train], target[train])
+        full_residual = target - trial @ coefficients
         design = trial
         accepted.append(term)
     return accepted
+
+
+def _baseline(design: np.ndarray, target: np.ndarray, train: np.ndarray, folds: list) -> tuple:
+    """What a candidate is measured against: (effective samples, BIC, held-out error) of ``design``."""
+    _, residual = _fit(design[train], target[train])
+    n_eff = _effective_samples(residual)
+    held_out = _held_out_ssr(design, target, train, folds) if folds else 0.0
+    return n_eff, _bic(residual, design.shape[1], n_eff), held_out
+
+
+def _trial(term, design, accepted, base_width, target, train, folds, threshold, now) -> tuple | None:
+    """``term`` added to ``design`` (the base and the ``accepted`` terms' columns): (score, design, coefficients,
+    training residual) when it passes the size, BIC, HAC, sign and held-out tests against ``now`` (see
+    :func:`_baseline`), else None. The score is the held-out error (without folds, the training error)."""
+    n_eff, bic_now, held_out_now = now
+    trial = np.column_stack([design, term.columns])
+    c, r = _fit(trial[train], target[train])
+    if not np.all(np.isfinite(c)):
+        return None
+    k = term.columns.shape[1]
+    tested = np.array(term.essential or range(k)) + (trial.shape[1] - k)
+    sized = np.r_[_columns_of(term.completes, accepted, base_width), tested]
+    if _rms(trial[train][:, sized] @ c[sized]) < threshold:
+        return None
+    # columns the design already holds (a spring's slope on a sine is the refitted mass) cannot be told from it
+    own = trial[train][:, tested]
+    _, apart = _fit(design[train], own)
+    if float(np.sum(apart**2)) <= (1 - COLLINEAR_SHARE) * float(np.sum(own**2)):
+        return None
+    if _bic(r, trial.shape[1], n_eff) >= bic_now:
+        return None
+    cov = _hac_covariance(trial[train], r)[np.ix_(tested, tested)]
+    try:
+        wald = float(c[tested] @ np.linalg.solve(cov, c[tested]))
+    except np.linalg.LinAlgError:
+        return None
+    if not wald > stats.chi2.ppf(0.95, tested.size) or not _physical(term, c[-k:]):
+        return None
+    score = _held_out_ssr(trial, target, train, folds) if folds else float(r @ r)
+    if folds and not score < held_out_now * (1 - 1e-3):
+        return None
+    if term.essential:
+        # the essential columns must earn their place beside the others alone (a spring's slope beside its
+        # constant, which alone is a load): BIC and held-out error against the term without them
+        rest = [j for j in range(k) if j not in term.essential]
+        nested = np.column_stack([design, term.columns[:, rest]])
+        _, r_nested = _fit(nested[train], target[train])
+        if _bic(r, trial.shape[1], n_eff) >= _bic(r_nested, nested.shape[1], n_eff):
+            return None
+        if folds and not score < _held_out_ssr(nested, target, train, folds) * (1 - 1e-3):
+            return None
+    return score, trial, c, r
 
 
 def _columns_of(term_id: str, accepted: list, offset: int) -> np.ndarray:
@@ -1031,12 +1145,33 @@ def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
     return edges, means, counts, index
 
 
-def _unexplained(rows, residual, mask, threshold, force_rms, rate, recording, step_residual,
-                 reference_rms=None) -> list:
-    """What the final ``residual`` (N,) still holds on the rows of ``mask``, by frequency, position, velocity and
-    time, in N. Time is looked at on the rows of ``recording`` (the recording's own, in time order; a --validate
-    recording has its own clock): a drift in the final residual, and a step in ``step_residual``, the residual of
-    the fit on all the recording's rows (the training fit's error on held-out rows would read as a step)."""
+def _drift_columns(t: np.ndarray, v: np.ndarray, floor: float) -> np.ndarray:
+    """(N, 3) ramps in time (s, centred) of an offset, of the friction level (sign v) and of the viscous friction."""
+    centred = t - t.mean()
+    return np.column_stack([centred, centred * _sign(v, floor), centred * v])
+
+
+def _drift(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: float, threshold: float) -> tuple | None:
+    """``(coefficients (3,), contribution (N,) N, columns (N, 3))`` of the drift of ``residual`` over ``t`` (rows
+    in time order) when it stands out of its HAC interval (99 %) and moves at least ``threshold`` N RMS, else None."""
+    columns = _drift_columns(t, v, floor)
+    design = np.column_stack([np.ones_like(t), columns])
+    c, r = _fit(design, residual)
+    cov = _hac_covariance(design, r)[1:, 1:]
+    try:
+        wald = float(c[1:] @ np.linalg.solve(cov, c[1:]))
+    except np.linalg.LinAlgError:
+        return None
+    contribution = columns @ c[1:]
+    if _rms(contribution) >= threshold and wald > stats.chi2.ppf(0.99, 3):
+        return c[1:], contribution, columns
+    return None
+
+
+def _unexplained(rows, residual, mask, threshold, force_rms, rate, recording, reference_rms=None) -> list:
+    """What the final ``residual`` (N,) of the model's parameter fit still holds on the rows of ``mask``, by
+    frequency, position, velocity and time, in N. Time is looked at on the rows of ``recording`` (the
+    recording's own, in time order; a --validate recording has its own clock): a drift, and a step."""
     r = residual[mask]
     t, x, v = rows.t[mask], rows.x[mask], rows.v[mask]
     own = recording[mask]
@@ -1056,25 +1191,17 @@ def _unexplained(rows, residual, mask, threshold, force_rms, rate, recording, st
                                        "damped mode) or an oscillation no catalogue term explains"})
     # time: drift of an offset, of the friction level or of the viscous friction
     t_own, v_own = t[own], v[own]
-    centred = t_own - t_own.mean()
-    drift = np.column_stack([centred, centred * _sign(v_own, rows.velocity_floor), centred * v_own])
-    c, rr = _fit(np.column_stack([np.ones_like(t_own), drift]), r[own])
-    contribution = drift @ c[1:]
-    cov = _hac_covariance(np.column_stack([np.ones_like(t_own), drift]), rr)[1:, 1:]
-    try:
-        wald = float(c[1:] @ np.linalg.solve(cov, c[1:]))
-    except np.linalg.LinAlgError:
-        wald = 0.0
-    if _rms(contribution) >= threshold and wald > stats.chi2.ppf(0.99, 3):
-        kind = ["an offset", "the friction level", "the viscous friction"][int(np.argmax(np.abs(c[1:]) * drift.std(axis=0)))]
+    drift = _drift(t_own, v_own, r[own], rows.velocity_floor, threshold)
+    if drift is not None:
+        c, contribution, columns = drift
+        kind = ["an offset", "the friction level", "the viscous friction"][int(np.argmax(np.abs(c) * columns.std(axis=0)))]
         out.append({"where": f"time: {t_own[0]:.3f}–{t_own[-1]:.3f} s, slow drift", "rms_N": _rms(contribution),
                     "explanation": f"the residual changes steadily over the run, mostly with {kind}: "
                                    "friction or a load that drifts (not a catalogue effect)"})
         r = r.copy()
-        r[own] = rr + c[0]
-    # time: a step that no accepted step disturbance explains (in the held-out part, where the training part
-    # cannot fit it, or one that failed the selection's tests)
-    step = _change_point(t_own, v_own, step_residual[mask][own], rows.velocity_floor)
+        r[own] -= contribution
+    # time: a step that no accepted step disturbance explains (one that failed the selection's tests)
+    step = _change_point(t_own, v_own, residual[mask][own], rows.velocity_floor)
     if step is not None:
         after = float(np.mean(t_own >= step[0]))
         size = abs(step[1]) * math.sqrt(after * (1 - after))
@@ -1082,8 +1209,8 @@ def _unexplained(rows, residual, mask, threshold, force_rms, rate, recording, st
             out.append({"where": f"time: a step at {step[0]:.3f} s", "t_s": step[0], "command_step_N": step[1],
                         "rms_N": size,
                         "explanation": "the residual's level changes at one instant, and no step disturbance in the "
-                                       "model explains it (it falls in the held-out part, where the training part "
-                                       "cannot fit it, or it failed the selection's tests)"})
+                                       "model explains it (a step that failed the selection's tests: too small "
+                                       "against the noise, or too near an end of the recording to be validated)"})
     # position and velocity: binned means that stand out of their noise
     for name, values, unit, scale in (("position", x, "mm", 1e3), ("velocity", v, "m/s", 1.0)):
         edges, means, counts, index = _binned(values, r - r.mean(), 30)
