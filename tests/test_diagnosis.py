@@ -455,3 +455,17 @@ def test_a_column_the_nominal_model_already_holds_is_not_a_term():
         folds = [np.arange(t.size) // 1200 == k for k in range(5)]
         result = _trial(spring, design, [], 2, target, train, folds, 0.01, _baseline(design, target, train, folds))
         assert (result is not None) == accepted, second
+
+
+def test_a_term_that_stood_in_for_a_drift_is_dropped():
+    """The generator's case 001 of seed 1: a Coulomb friction beside a viscous friction that drifts by a quarter
+    over the run. A spring (k about 0.07 N/m, its interval across zero, its rest position 30 mm out of a 20 mm
+    travel) passed the selection on the drift; with the drift fitted beside the effects it fails, and is dropped."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    spec = case_specs(1)[1]
+    assert spec.name == "001-generic-coulomb_friction-outside" and spec.outside == ("friction_drift",)
+    case = build_case(spec)
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    assert [e["id"] for e in report["effects"]] == ["coulomb_friction"]
+    assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])

@@ -732,6 +732,20 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         selection, folds = train, [test]
     accepted = _select(rows, target, base, selection, folds, is_real, threshold, with_sim=sim is not None,
                        only=None, step_rows=recording_rows)
+    # a significant drift of the residual (outside the catalogue: reported as unexplained when it is large enough
+    # to matter) would bias the effects' sizes, however small: it is fitted beside them as an unreported
+    # nuisance, and a term that then fails the tests (one that stood in for the drift) is dropped
+    own = selection & (recording_rows > 0)
+    design = np.column_stack([base] + [t.columns for t in accepted])
+    coefficients, _ = _fit(design[selection], target[selection])
+    drift = _drift(rows.t[own], rows.v[own], (target - design @ coefficients)[own], rows.velocity_floor, 0.0)
+    ramps = np.zeros((rows.t.size, 0))
+    if drift is not None:
+        ramps = np.zeros((rows.t.size, 3))
+        ramps[own] = drift[2]
+        while (failing := _first_failing(accepted, np.column_stack([base, ramps]), target, selection, folds,
+                                         threshold)) is not None:
+            accepted.pop(failing)
     # ambiguity between accepted terms and the candidates they can be mistaken for
     ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
                              0 if nominal_info is None else None)
@@ -741,17 +755,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
     fit_rows = selection
-    all_coefficients, all_residual = _fit(design[fit_rows], target[fit_rows])
-    own = fit_rows & (recording_rows > 0)
-    drift = _drift(rows.t[own], rows.v[own], (target - design @ all_coefficients)[own], rows.velocity_floor, 0.0)
-    if drift is not None:
-        # a significant drift (outside the catalogue: reported as unexplained when it is large enough to matter)
-        # would bias the effects' sizes, however small: it is fitted beside them as an unreported nuisance
-        ramps = np.zeros((rows.t.size, 3))
-        ramps[own] = drift[2]
-        design_fit = np.column_stack([design, ramps])
-    else:
-        design_fit = design
+    design_fit = np.column_stack([design, ramps])
     c, all_residual = _fit(design_fit[fit_rows], target[fit_rows])
     covariance = _hac_covariance(design_fit[fit_rows], all_residual)[:design.shape[1], :design.shape[1]]
     all_coefficients = c[:design.shape[1]]
@@ -961,19 +965,26 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
                 others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
                 avoid = tuple(t.shape["period_m"] for j, t in enumerate(accepted) if j != index and t.id == "force_ripple")
                 accepted[index] = _refine_ripple(term, rows, others, target, train, real.astype(float), avoid)
-        for index, term in enumerate(accepted):  # backward: the first term that fails beside all the others
-            if any(other.completes == term.id for other in accepted):
-                continue
-            others = accepted[:index] + accepted[index + 1:]
-            without = np.column_stack([base] + [t.columns for t in others])
-            now = _baseline(without, target, train, folds)
-            if _trial(term, without, others, base.shape[1], target, train, folds, threshold, now) is None:
-                accepted = others
-                dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
-                break
-        else:
+        failing = _first_failing(accepted, base, target, train, folds, threshold)
+        if failing is None:
             break
+        term = accepted.pop(failing)
+        dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
     return accepted
+
+
+def _first_failing(accepted, base, target, train, folds, threshold) -> int | None:
+    """Index of the first accepted term (not one another completes) that fails the tests beside all the others
+    and ``base``, or None."""
+    for index, term in enumerate(accepted):
+        if any(other.completes == term.id for other in accepted):
+            continue
+        others = accepted[:index] + accepted[index + 1:]
+        without = np.column_stack([base] + [t.columns for t in others])
+        now = _baseline(without, target, train, folds)
+        if _trial(term, without, others, base.shape[1], target, train, folds, threshold, now) is None:
+            return index
+    return None
 
 
 def _forward(accepted, rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows,
