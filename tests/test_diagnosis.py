@@ -469,3 +469,15 @@ def test_a_term_that_stood_in_for_a_drift_is_dropped():
     report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
     assert [e["id"] for e in report["effects"]] == ["coulomb_friction"]
     assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
+
+
+def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
+    """A spring whose rest position lies far outside the travel (0.5 m away, 20 mm travel) is mostly a constant
+    force; the ambiguity check judges a term of several columns on its tested ones (the slope), the rest kept,
+    so a load, which the constant already is, does not rival it."""
+    t, x = _two_sines()
+    report = diagnose(_by_hand(x, 20.0 * (x + 0.5))).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert report["ambiguous"] == [] and set(effects) == {"position_spring"}
+    assert effects["position_spring"]["k_N_per_m"] == pytest.approx(20.0, rel=0.02)
+    assert effects["position_spring"]["x0_m"] == pytest.approx(-0.5, rel=0.02)

@@ -1094,8 +1094,8 @@ def _physical(term: Term, coefficients: np.ndarray) -> bool:
 
 def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_column) -> list:
     """Pairs (accepted term, other candidate) this data cannot tell apart: with the other accepted terms kept,
-    the other candidate in the term's stead explains at least :data:`AMBIGUITY_SHARE` of the training force
-    error the term explains, with a physical sign and the refitted mass (column ``mass_column`` of ``base``,
+    the other candidate in the stead of the term's tested columns explains at least :data:`AMBIGUITY_SHARE` of
+    the force error (on the rows ``train``) they explain, with a physical sign and the refitted mass (column ``mass_column`` of ``base``,
     or None) still positive."""
     if not accepted:
         return []
@@ -1108,11 +1108,16 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     y = target[train]
     out, seen = [], set()
     for index, term in enumerate(accepted):
-        if term.columns.shape[1] != 1 or term.id not in simple:
+        if term.id not in simple:
             continue
-        kept = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])[train]
+        # a term of several columns is judged on its tested ones, the rest kept (a spring's constant, the force
+        # a friction holds at rest): the rival stands in for what the term alone adds
+        tested = list(term.essential or range(term.columns.shape[1]))
+        rest = [j for j in range(term.columns.shape[1]) if j not in tested]
+        kept = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index]
+                               + [term.columns[:, rest]])[train]
         _, r0 = _fit(kept, y)
-        _, rt = _fit(np.column_stack([kept, term.columns[train]]), y)
+        _, rt = _fit(np.column_stack([kept, term.columns[train][:, tested]]), y)
         explained = float(r0 @ r0 - rt @ rt)
         if explained <= 0:
             continue
