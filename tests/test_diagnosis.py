@@ -105,6 +105,20 @@ def test_table_null_case_reports_nothing(circle_sim):
     assert report["unexplained"] == []
 
 
+def test_a_recording_identical_to_its_sim_reports_nothing():
+    """The generator's case 072 of seed 2: a table null case whose recording is its simulation, sample for
+    sample. The paired residual is exactly zero; the correlations of `locate` are 0 rather than a division by
+    zero (which stopped the blind suite on seed 2)."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    spec = case_specs(2)[72]
+    assert spec.name == "072-table-null"
+    case = build_case(spec)
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording).report
+    assert report["effects"] == [] and report["unexplained"] == []
+    assert report["locate"]["force"]["correlation_with_F"] == 0.0
+
+
 def _foreign(seed=0, duration=20.0, rate=1000.0, Fc=1.5, noise=0.05):
     rng = np.random.default_rng(seed)
     t = np.arange(int(duration * rate)) / rate

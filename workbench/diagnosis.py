@@ -1266,9 +1266,8 @@ def _locate(rows, residual, mask, info, force_rms, data, accepted, recording) ->
                        "moving_positive_mean_N": float(np.mean(r[v > 0])) if np.any(v > 0) else None,
                        "moving_negative_mean_N": float(np.mean(r[v < 0])) if np.any(v < 0) else None,
                        "fast_rms_N": _rms(r[fast]),
-                       "correlation_with_sign_v": float(np.corrcoef(r, np.sign(v))[0, 1]) if np.std(np.sign(v)) > 0 else 0.0}
-    out["force"] = {"correlation_with_F": float(np.corrcoef(r, F)[0, 1]),
-                    "correlation_with_abs_F": float(np.corrcoef(r, np.abs(F))[0, 1])}
+                       "correlation_with_sign_v": _correlation(r, np.sign(v))}
+    out["force"] = {"correlation_with_F": _correlation(r, F), "correlation_with_abs_F": _correlation(r, np.abs(F))}
     periods = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
     pitch = info.get("pole_pitch_m") if info else None
     folds = []
@@ -1281,11 +1280,14 @@ def _locate(rows, residual, mask, info, force_rms, data, accepted, recording) ->
     if data.other is not None and rows.t.size == mask.size:
         other = data.other
         m = min(other.shape[0], r.size)
-        out["other_axis"] = {"correlation_with_velocity": float(np.corrcoef(r[:m], other[:m, 0])[0, 1])
-                             if np.std(other[:m, 0]) > 0 else 0.0,
-                             "correlation_with_acceleration": float(np.corrcoef(r[:m], other[:m, 1])[0, 1])
-                             if np.std(other[:m, 1]) > 0 else 0.0}
+        out["other_axis"] = {"correlation_with_velocity": _correlation(r[:m], other[:m, 0]),
+                             "correlation_with_acceleration": _correlation(r[:m], other[:m, 1])}
     return out
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation of ``a`` and ``b``; 0 where either is constant (a residual of exactly zero)."""
+    return float(np.corrcoef(a, b)[0, 1]) if np.std(a) > 0 and np.std(b) > 0 else 0.0
 
 
 def _compare(recording, sim, axis) -> dict:
