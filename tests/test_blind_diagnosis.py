@@ -59,7 +59,7 @@ def results():
 
 
 def _summary(results):
-    counted = found = 0
+    counted = found = ambiguous = 0
     null_cases = null_false = other_false = 0
     parameter_checks = parameter_failures = 0
     lines = [f"{'case':58s} {'truth (share %)':44s} reported / parameter errors (× tolerance)"]
@@ -67,6 +67,7 @@ def _summary(results):
     for case, report in results:
         reported = {entry["id"]: entry.get("parameters", {}) for entry in report.get("effects", [])}
         true_names = {effect.name for effect in case.truth}
+        named_ambiguous = {name for entry in report.get("ambiguous", []) for name in entry["ids"]}
         if case.null:
             null_cases += 1
             null_false += bool(reported)
@@ -89,6 +90,9 @@ def _summary(results):
                     parameter_failures += failed
                     stats[3] += failed
                     notes.append(f"{key} {error:.2f}")
+            elif effect.name in named_ambiguous:  # still a miss: the report says the data cannot tell it
+                ambiguous += 1
+                notes.append(f"{effect.name} ambiguous")
         truth_text = ", ".join(f"{e.name} {100 * e.share:.1f}" for e in case.truth) or "null"
         lines.append(f"{case.name:58s} {truth_text:44s} {','.join(reported) or '-'} {' '.join(notes)}")
     lines.append("")
@@ -99,7 +103,8 @@ def _summary(results):
     lines.append(f"recall {found}/{counted} = {recall:.3f} (effects with share >= {COUNTED_SHARE:.0%}); "
                  f"null cases with a catalogue effect reported: {null_false}/{null_cases}; "
                  f"effects reported beside the truth in effect cases: {other_false}; "
-                 f"parameters within tolerance: {parameter_checks - parameter_failures}/{parameter_checks}")
+                 f"parameters within tolerance: {parameter_checks - parameter_failures}/{parameter_checks}; "
+                 f"misses reported as ambiguous: {ambiguous}/{counted - found}")
     return "\n".join(lines), recall, null_false, null_cases, parameter_failures, counted
 
 

@@ -230,9 +230,24 @@ def test_foreign_load_on_a_sine_away_from_zero_is_not_taken_for_a_spring():
     position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
     report = diagnose(_recording(position, force, rate)).report
     effects = {e["id"]: e for e in report["effects"]}
-    assert report["ambiguous"] == []
+    assert [a["ids"] for a in report["ambiguous"]] == [["position_spring", "moving_mass"]]
     assert set(effects) == {"load_force"}
     assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(0.3, rel=0.05)
+
+
+@pytest.mark.parametrize("k", [80.0, 400.0])
+def test_foreign_spring_on_a_sine_is_ambiguous_with_the_mass(k):
+    # x − x̄ = −a/ω² on one sine: the refitted mass takes the spring on as M − k/ω² (negative for 400 N/m)
+    rate, f = 1000.0, 1.26
+    t = np.arange(int(12 * rate)) / rate
+    x = 0.005 + 0.019 * np.sin(2 * np.pi * f * t)
+    report = diagnose(_by_hand(x, k * (x - 0.005))).report
+    assert "position_spring" not in {e["id"] for e in report["effects"]}
+    (entry,) = [a for a in report["ambiguous"] if a["ids"] == ["position_spring", "moving_mass"]]
+    assert entry["mass_per_stiffness_kg_per_N_per_m"] == pytest.approx(1 / (2 * np.pi * f) ** 2, rel=0.01)
+    mass = report["nominal"]["moving_mass_kg"]
+    assert mass == pytest.approx(2.0 - k / (2 * np.pi * f) ** 2, abs=0.02)
+    assert ("at least" in entry["explanation"]) == (mass <= 0)
 
 
 def _by_hand(x, extra, rate=1000.0, seed=4, M=2.0, B=5.0):

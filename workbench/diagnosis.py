@@ -781,6 +781,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if nominal_info is None:
         context["mass"] = float(nominal_coefficients[0])
         ambiguous += _lag_or_delay(nominal_report, real.period_s)
+        if "position_spring" not in ids:
+            ambiguous += _spring_or_mass(rows, selection & is_real, nominal_report["moving_mass_kg"])
     effects, model_effects = [], []
     for index, term in enumerate(accepted):
         start, stop = split_points[index], split_points[index + 1]
@@ -1149,6 +1151,26 @@ def _lag_or_delay(nominal: dict, period_s: float) -> list:
              "explanation": f"the force follows the command {lag * 1e3:.3g} ms ({lag / period_s:.3g} samples) late: "
                             "a transport delay (command_delay) or the drive's force/current loop lag; they act "
                             "alike at the frequencies diagnosed, so it stays in the nominal model (lag_s)"}]
+
+
+def _spring_or_mass(rows: _Rows, on: np.ndarray, mass: float) -> list:
+    """On a foreign axis the refitted mass (``mass``, kg) takes on any spring whose slope the motion makes
+    collinear with the acceleration (a single-frequency sine: x − x̄ = −a/ω²); on the rows ``on`` beyond
+    :data:`COLLINEAR_SHARE` that is reported here, as ambiguous (candidates so collinear are refused), with the
+    mass a spring acts as. Only a refitted mass ≤ 0 bounds the spring, from below."""
+    slope = rows.x[on] - np.mean(rows.x[on])
+    nominal = np.column_stack([rows.a[on], rows.v[on]])
+    c, apart = _fit(nominal, slope)
+    share = 1.0 - float(apart @ apart) / float(slope @ slope)
+    if share < COLLINEAR_SHARE or not c[0] < 0:
+        return []
+    bound = f"; the refitted mass is ≤ 0, so a spring of at least {mass / c[0]:.3g} N/m is present" if mass <= 0 else ""
+    return [{"ids": ["position_spring", "moving_mass"], "chosen_for_fit": "moving_mass", "explained_share": share,
+             "mass_per_stiffness_kg_per_N_per_m": float(-c[0]),
+             "explanation": f"the position is {100 * share:.2f} % collinear with the acceleration on this motion "
+                            f"(a single-frequency sine): a spring of k N/m acts as a mass {-c[0]:.3g}·k kg lower, "
+                            "so the refitted mass holds any spring, and a load_force reported beside it may be a "
+                            f"spring's force at the mean position{bound}; a recording with other motion is needed"}]
 
 
 def _binned(values: np.ndarray, residual: np.ndarray, bins: int) -> tuple:
