@@ -7,10 +7,12 @@ own step after the tests. ``WORKBENCH_BLIND_SEED=N`` draws the cases from seed N
 draw of the same generator, to see that a result is not the draw's). Targets: of the effects whose share of the RMS force command is at least
 5 %, at least 95 % found and named; no catalogue effect on any null case; magnitudes (Fc, Fs,
 amplitude, F, k; dM and gain − 1 against --sim) within 10 %, periods within 3 %, delays within half a
-sample, x0 within 10 % of the travel. On a generic (foreign) axis without --sim the force-like
+sample, x0 within 10 % of the travel. A load beside a spring is counted as the spring's rest position
+(see :func:`_canonical`). On a generic (foreign) axis without --sim the force-like
 parameters are compared in the units of the force command (the truth divided by the command gain),
 since nothing in such a recording fixes the gain.
 """
+import dataclasses
 import os
 
 import pytest
@@ -58,6 +60,26 @@ def results():
     return rows
 
 
+def _canonical(truth):
+    """The truth with a load beside a spring made the spring's rest position: F − k (x − x0) is
+    −k (x − (x0 + F/k)) on any motion, so no data tells the two apart (the diagnosis reports one spring).
+    The spring keeps its own share."""
+    names = [effect.name for effect in truth]
+    if not {"load_force", "position_spring"} <= set(names):
+        return list(truth)
+    load = truth[names.index("load_force")]
+    spring = truth[names.index("position_spring")]
+
+    def moved(values):
+        return {**values, "x0_m": values["x0_m"] + values["F_N"] / values["k_N_per_m"]}
+    spring = dataclasses.replace(
+        spring, parameters=moved({**spring.parameters, "F_N": load.parameters["F_N"]}),
+        command_units=moved({**spring.command_units, "F_N": load.command_units["F_N"]}))
+    for values in (spring.parameters, spring.command_units):
+        del values["F_N"]
+    return [spring if effect.name == "position_spring" else effect for effect in truth if effect.name != "load_force"]
+
+
 def _summary(results):
     counted = found = ambiguous = 0
     null_cases = null_false = other_false = 0
@@ -74,7 +96,7 @@ def _summary(results):
         else:
             other_false += len(set(reported) - true_names)
         notes = []
-        for effect in case.truth:
+        for effect in _canonical(case.truth):
             if effect.share < COUNTED_SHARE:
                 continue
             counted += 1

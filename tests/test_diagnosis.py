@@ -275,6 +275,28 @@ def test_foreign_spring_with_its_rest_position_away_from_the_mean():
     assert effects["position_spring"]["parameters"]["x0_m"] == pytest.approx(x0, abs=0.05 * np.ptp(x))
 
 
+def test_foreign_load_beside_a_spring_is_its_rest_position():
+    # k (x − x0) + F = k (x − (x0 − F/k)): no data tells a load beside a spring from its rest position, so a
+    # load chosen before the spring (whose candidate is then the slope alone) becomes the spring's rest position
+    from workbench.diagnosis import Term, _fit, _load_into_spring, _rows, prepare
+
+    t, x = _two_sines()
+    k, x0, load = 40.0, 0.012, 5.0
+    data = prepare(_by_hand(x, k * (x - x0) + load))
+    rows = _rows([data], data.cutoff_hz)
+    real = np.ones(rows.t.size, bool)
+    accepted = [Term("load_force", -np.ones((rows.t.size, 1)), lambda c, _: {"F_N": c[0]}, "", ""),
+                Term("position_spring", rows.x[:, None], lambda c, _: {"k_N_per_m": c[0], "x0_m": 0.0}, "", "")]
+    (spring,) = _load_into_spring(accepted, rows, real, real)
+    design = np.column_stack([rows.a, rows.v, rows.jerk, spring.columns])
+    c, _ = _fit(design, rows.force)
+    values = spring.parameters(c[3:], {})
+    assert values["k_N_per_m"] == pytest.approx(k, rel=0.02)
+    assert values["x0_m"] == pytest.approx(x0 - load / k, abs=0.01 * np.ptp(x))
+    report = diagnose(_by_hand(x, k * (x - x0) + load)).report  # and so the whole diagnosis reports one spring
+    assert {e["id"] for e in report["effects"]} == {"position_spring"}
+
+
 def test_foreign_step_beside_a_drifting_offset_is_found():
     t, x = _two_sines()
     drift = 0.02 * t  # outside the catalogue: an offset growing over the run (0.3 N in all)

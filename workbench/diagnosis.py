@@ -426,14 +426,9 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             terms.append(Term("position_spring", (rows.x * on)[:, None],
                               lambda c, _: {"k_N_per_m": c[0], "x0_m": 0.0},
                               "position: a force growing linearly with x",
-                              "a spring to the frame (cable carrier); its rest position is folded into the load force"))
+                              "a spring to the frame (cable carrier); the accepted load becomes its rest position"))
         else:
-            # k (x − x0) = k (x − c) − k (x0 − c): the slope about the mean training position c and a constant,
-            # which gives the rest position; the slope alone must pass the tests (else it is a load)
-            terms.append(Term("position_spring", np.column_stack([single["position_spring"], single["load_force"]]),
-                              lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre + c[1] / c[0]},
-                              "position: a force growing linearly with x",
-                              "a spring to the frame (cable carrier) with its rest position", essential=(0,)))
+            terms.append(_spring_term(single, centre))
     ripples = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
     if len(ripples) < MAX_RIPPLES:
         found = _spatial_period(rows, residual, train & real, ripples + [p for p in dropped if isinstance(p, float)])
@@ -458,6 +453,28 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         if step is not None:
             terms.append(step)
     return terms
+
+
+def _spring_term(single: dict, centre: float) -> Term:
+    """The spring with its rest position, from :func:`_single_columns` about ``centre`` (m):
+    k (x − x0) = k (x − c) − k (x0 − c), the slope about c and a constant, which gives the rest position; the
+    slope alone must pass the tests (else it is a load)."""
+    return Term("position_spring", np.column_stack([single["position_spring"], single["load_force"]]),
+                lambda c, _, centre=centre: {"k_N_per_m": c[0], "x0_m": centre + c[1] / c[0]},
+                "position: a force growing linearly with x",
+                "a spring to the frame (cable carrier) with its rest position; a constant force beside it "
+                "cannot be told from that rest position and is part of it", essential=(0,))
+
+
+def _load_into_spring(accepted: list, rows: _Rows, train: np.ndarray, real: np.ndarray) -> list:
+    """``accepted`` with a load beside a spring made the spring's rest position: F − k (x − x0) is
+    −k (x − (x0 + F/k)) on any motion, so the two are one spring (the same columns, the same fit)."""
+    ids = [term.id for term in accepted]
+    if not {"load_force", "position_spring"} <= set(ids):
+        return accepted
+    centre = float(np.mean(rows.x[train & real]))
+    spring = _spring_term(_single_columns(rows, real.astype(float), centre), centre)
+    return [spring if term.id == "position_spring" else term for term in accepted if term.id != "load_force"]
 
 
 def _ripple_columns(x: np.ndarray, v: np.ndarray, period: float, cutoff_hz: float) -> np.ndarray:
@@ -972,7 +989,7 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
             break
         term = accepted.pop(failing)
         dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
-    return accepted
+    return _load_into_spring(accepted, rows, train, real)
 
 
 def _first_failing(accepted, base, target, train, folds, threshold) -> int | None:
