@@ -508,6 +508,21 @@ def test_a_column_the_nominal_model_already_holds_is_not_a_term():
         assert (result is not None) == accepted, second
 
 
+def test_the_tables_look_up_ripple_at_another_force_level_is_not_a_finding():
+    """The generator's null case 075 of seed 2: the run's loop answers its noise (another seed than its --sim's)
+    with four times the simulation's force. The look-up table's error at that force level leaves a ripple at
+    the phase period (pole pitch / 3) in the recording only; fitted as well scaled with the force command, it
+    is reported as ambiguous with the look-up's ripple, not as a force ripple."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(2)[75])
+    assert case.name == "075-table-null"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording).report
+    assert "force_ripple" not in {e["id"] for e in report["effects"]}
+    (entry,) = [a for a in report["ambiguous"] if a["ids"] == ["force_ripple", "lookup_ripple"]]
+    assert entry["period_m"] == pytest.approx(0.012 / 3, rel=0.1)
+
+
 def test_a_term_that_stood_in_for_a_drift_is_dropped():
     """The generator's case 001 of seed 1: a Coulomb friction beside a viscous friction that drifts by a quarter
     over the run. A spring (k about 0.07 N/m, its interval across zero, its rest position 30 mm out of a 20 mm

@@ -766,6 +766,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     # ambiguity between accepted terms and the candidates they can be mistaken for
     ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
                              0 if nominal_info is None else None)
+    if nominal_info is not None and nominal_info.get("pole_pitch_m"):
+        ambiguous += _lookup_ripples(rows, target, base, accepted, selection & is_real, nominal_info["pole_pitch_m"])
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
@@ -818,8 +820,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
                                 f"({100 * _rms(contribution) / force_rms:.3g} % of the RMS force command)",
                  "rms_N": _rms(contribution)}
-        names = {a for group in ambiguous for a in group["ids"]}
-        if term.id in names:
+        if any(term.id in group["ids"] and group.get("period_m", term.shape.get("period_m")) == term.shape.get("period_m")
+               for group in ambiguous):  # a ripple's entry names its period
             model_effects.append({"id": term.id, "parameters": _model_parameters(term.id, values),
                                   "comment": "ambiguous on this data (see the report); chosen for the fit"})
             continue
@@ -1154,6 +1156,39 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
                                            "the force error it explains on this data (e.g. friction against a "
                                            "constant force in one-direction motion); a recording that "
                                            "exercises both is needed"})
+    return out
+
+
+def _lookup_ripples(rows, target, base, accepted, on, pitch) -> list:
+    """Ripples (on the rows ``on``) this table's own force-to-current look-up could make: at a harmonic of its
+    phase period (``pitch`` / 3, m) within the spectrum's resolution, and fitted as well (to
+    :data:`AMBIGUITY_SHARE` of what the ripple explains) by the same ripple scaled with the force command's
+    magnitude, as the look-up's error is (its interpolation and current limit): the simulation shows the
+    look-up's ripple only at its own force level."""
+    out = []
+    travel = float(np.ptp(rows.x[on]))
+    for index, term in enumerate(accepted):
+        if term.id != "force_ripple":
+            continue
+        period = term.shape["period_m"]
+        harmonic = max(1, round(pitch / 3 / period))
+        if abs(pitch / 3 / harmonic - period) > max(RIPPLE_SEARCH_SHARE * period, period**2 / travel):
+            continue
+        kept = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])[on]
+        _, r0 = _fit(kept, target[on])
+        _, rt = _fit(np.column_stack([kept, term.columns[on]]), target[on])
+        magnitude = np.abs(rows.force[on]) / max(_rms(rows.force[on]), 1e-12)
+        _, rs = _fit(np.column_stack([kept, term.columns[on] * magnitude[:, None]]), target[on])
+        explained = float(r0 @ r0 - rt @ rt)
+        share = float(r0 @ r0 - rs @ rs) / explained if explained > 0 else 0.0
+        if share >= AMBIGUITY_SHARE:
+            out.append({"ids": ["force_ripple", "lookup_ripple"], "chosen_for_fit": "force_ripple",
+                        "explained_share": share, "period_m": period,
+                        "explanation": f"a ripple of period {period * 1e3:.4g} mm, the phase period's harmonic "
+                                       f"{harmonic} (pole pitch {pitch * 1e3:.4g} mm / 3), is fitted "
+                                       f"{100 * min(share, 1):.0f} % as well scaled with the force command: the "
+                                       "table's own look-up error, which the simulation shows only at its own "
+                                       "force level, cannot be told from a ripple of other cause here"})
     return out
 
 
