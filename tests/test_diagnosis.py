@@ -547,3 +547,28 @@ def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
     assert report["ambiguous"] == [] and set(effects) == {"position_spring"}
     assert effects["position_spring"]["k_N_per_m"] == pytest.approx(20.0, rel=0.02)
     assert effects["position_spring"]["x0_m"] == pytest.approx(-0.5, rel=0.02)
+
+
+def test_a_step_time_searched_over_the_run_is_tested_at_the_supremums_critical_value():
+    """The step's time is the best of all scanned, so its statistic is their supremum. On residuals with no step
+    (300 draws each of white noise and of an AR(1) with ρ = 0.6) the 99 % χ²(1) point with a Newey–West variance
+    took a step 39 % and 51 % of the time; the supremum's critical value with the least-squares variance scaled
+    by the autocorrelation time, 0.7 % and 4 %. A step of half the noise's RMS at 4 s of 10 s still stands out."""
+    from workbench.diagnosis import _change_point, _sup_wald_critical
+
+    assert _sup_wald_critical(0.01, 0.99) == pytest.approx(14.4, abs=0.1)  # a χ²(1) point would be 6.63
+    rng = np.random.default_rng(7)
+    n = 1000
+    t = np.arange(n) / 100.0
+    v = 0.01 * np.sin(2 * np.pi * 0.3 * t)
+    for rho in (0.0, 0.6):
+        false = 0
+        for _ in range(300):
+            e = rng.standard_normal(n)
+            for k in range(1, n):
+                e[k] += rho * e[k - 1]
+            false += _change_point(t, v, e, 1e-4) is not None
+        assert false <= 18, (rho, false)  # 6 %
+    e = rng.standard_normal(n) + 0.5 * (t >= 4.0)
+    found = _change_point(t, v, e, 1e-4)
+    assert found is not None and found[0] == pytest.approx(4.0, abs=0.3)

@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import optimize
 from scipy import signal as sp_signal
 from scipy import stats
 
@@ -528,8 +529,9 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
 
 def _change_point(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: float) -> tuple | None:
     """``(t_s, size N)`` of the strongest step of ``residual``'s mean over ``t`` (s, rows in time order) once a
-    function of velocity (m/s) is removed, when the step still stands out of its HAC interval (99 %) with ramps in
-    time of an offset, of the friction level and of the viscous friction fitted beside it (drift); else None."""
+    function of velocity (m/s) is removed, when the step still stands out (99 %, the supremum's critical value over
+    the scanned times) with ramps in time of an offset, of the friction level and of the viscous friction fitted
+    beside it (drift); else None."""
     if t.size < 40:
         return None
     # what a function of velocity explains is not a step in time (friction that depends on speed)
@@ -551,10 +553,26 @@ def _change_point(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: flo
         return None  # none, or pinned at the end of the scan: a step too near an end to be placed
     joint = np.column_stack([_drift_columns(t, v, floor), (t >= t[best]).astype(float) - (t >= t[best]).mean()])
     c, rj = _fit(joint, r)
-    variance = _hac_covariance(joint, rj)[-1, -1]
-    if not (variance > 0 and c[-1] ** 2 / variance > stats.chi2.ppf(0.99, 1)):
+    # least-squares variance scaled by the residual's autocorrelation time (n over the effective samples): a
+    # Newey–West estimate is biased low for a step with few rows on one side (99 % of its statistic, on white
+    # noise, at about 35 instead of about 13)
+    bread = np.linalg.pinv(joint.T @ joint)[-1, -1]
+    variance = bread * float(rj @ rj) / max(n - joint.shape[1], 1) * n / _effective_samples(rj)
+    # the time is the best of all those scanned: the statistic is their supremum, not one χ²(1) draw
+    if not (variance > 0 and c[-1] ** 2 / variance > _sup_wald_critical(margin / n, 0.99)):
         return None
     return float(t[best]), float(c[-1])
+
+
+def _sup_wald_critical(trim: float, level: float) -> float:
+    """The ``level`` point of the supremum over break fractions in [trim, 1 − trim] of one break's Wald
+    statistic under no break (a standardised Brownian bridge squared), from the tail approximation
+    P(sup > c) ≈ √(c/2π) e^(−c/2) [(1 − 1/c) ln λ + 4/c], λ = (1 − trim)² / trim² (Estrella 2003)."""
+    log_ratio = 2 * math.log((1 - trim) / trim)
+
+    def excess(c):
+        return math.sqrt(c / (2 * math.pi)) * math.exp(-c / 2) * ((1 - 1 / c) * log_ratio + 4 / c) - (1 - level)
+    return float(optimize.brentq(excess, stats.chi2.ppf(level, 1), 100.0))
 
 
 def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
@@ -773,10 +791,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
-    fit_rows = selection
     design_fit = np.column_stack([design, ramps])
-    c, all_residual = _fit(design_fit[fit_rows], target[fit_rows])
-    covariance = _hac_covariance(design_fit[fit_rows], all_residual)[:design.shape[1], :design.shape[1]]
+    c, all_residual = _fit(design_fit[selection], target[selection])
+    covariance = _hac_covariance(design_fit[selection], all_residual)[:design.shape[1], :design.shape[1]]
     all_coefficients = c[:design.shape[1]]
     parameter_residual = target - design @ all_coefficients
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
@@ -787,8 +804,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         # too small to report (and in one-direction motion it would take a share of the Coulomb friction)
         position = ids.index("step_disturbance")
         step = np.arange(split_points[position], split_points[position + 1])
-        levelled = np.column_stack([design_fit, -recording_rows])[fit_rows]
-        c, r = _fit(levelled, target[fit_rows])
+        levelled = np.column_stack([design_fit, -recording_rows])[selection]
+        c, r = _fit(levelled, target[selection])
         all_coefficients[step] = c[step]
         covariance[np.ix_(step, step)] = _hac_covariance(levelled, r)[np.ix_(step, step)]
     blocks = np.split(all_coefficients, split_points[:-1])
@@ -815,7 +832,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
               if errors[k] > 0 and k not in term.shape}
         # a term that completes another is reported as the one effect they make (Stribeck: the whole friction)
         whole = np.r_[_columns_of(term.completes, accepted, base.shape[1]), np.arange(start, stop)]
-        contribution = design[fit_rows][:, whole] @ all_coefficients[whole]
+        contribution = design[selection][:, whole] @ all_coefficients[whole]
         entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
                                 f"({100 * _rms(contribution) / force_rms:.3g} % of the RMS force command)",
@@ -865,7 +882,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                    "test_rows": int(np.count_nonzero(test & real_rows)),
                    "test": "--validate recording" if held is not None else f"last {1 - train_fraction:.0%} of the recording",
                    "minimum_force_share": MINIMUM_FORCE_SHARE, "force_rms_N": force_rms,
-                   "hac_lags": _lags(int(np.count_nonzero(fit_rows)))},
+                   "hac_lags": _lags(int(np.count_nonzero(selection)))},
     }
     if sim is not None:
         report["comparison"] = _compare(recording, sim, axis)
