@@ -7,8 +7,8 @@ own step after the tests. ``WORKBENCH_BLIND_SEED=N`` draws the cases from seed N
 draw of the same generator, to see that a result is not the draw's). Targets: of the effects whose share of the RMS force command is at least
 5 %, at least 95 % found and named; no catalogue effect on any null case; magnitudes (Fc, Fs,
 amplitude, F, k; dM and gain − 1 against --sim) within 10 %, periods within 3 %, delays within half a
-sample, x0 within 10 % of the travel. A load beside a spring is counted as the spring's rest position
-(see :func:`_canonical`). On a generic (foreign) axis without --sim the force-like
+sample, x0 within 10 % of the travel. A load beside a spring is counted as the spring's rest position,
+a Coulomb friction beside a Stribeck friction as part of its levels (see :func:`_canonical`). On a generic (foreign) axis without --sim the force-like
 parameters are compared in the units of the force command (the truth divided by the command gain),
 since nothing in such a recording fixes the gain.
 """
@@ -61,23 +61,31 @@ def results():
 
 
 def _canonical(truth):
-    """The truth with a load beside a spring made the spring's rest position: F − k (x − x0) is
-    −k (x − (x0 + F/k)) on any motion, so no data tells the two apart (the diagnosis reports one spring).
-    The spring keeps its own share."""
+    """The truth with the pairs no data tells apart made the one effect they are on any motion: a load beside a
+    spring is the spring's rest position (F − k (x − x0) = −k (x − (x0 + F/k)); the spring keeps its share), a
+    Coulomb friction beside a Stribeck friction is part of the Stribeck friction's levels (both Fc and Fs grow by
+    its Fc; the larger share, which the sum of two forces opposing the motion exceeds)."""
+    truth = list(truth)
     names = [effect.name for effect in truth]
-    if not {"load_force", "position_spring"} <= set(names):
-        return list(truth)
-    load = truth[names.index("load_force")]
-    spring = truth[names.index("position_spring")]
+    if {"load_force", "position_spring"} <= set(names):
+        load = truth[names.index("load_force")]
 
-    def moved(values):
-        return {**values, "x0_m": values["x0_m"] + values["F_N"] / values["k_N_per_m"]}
-    spring = dataclasses.replace(
-        spring, parameters=moved({**spring.parameters, "F_N": load.parameters["F_N"]}),
-        command_units=moved({**spring.command_units, "F_N": load.command_units["F_N"]}))
-    for values in (spring.parameters, spring.command_units):
-        del values["F_N"]
-    return [spring if effect.name == "position_spring" else effect for effect in truth if effect.name != "load_force"]
+        def moved(values, load_values):
+            return values | {"x0_m": values["x0_m"] + load_values["F_N"] / values["k_N_per_m"]}
+        truth = [dataclasses.replace(e, parameters=moved(e.parameters, load.parameters),
+                                     command_units=moved(e.command_units, load.command_units))
+                 if e.name == "position_spring" else e for e in truth if e.name != "load_force"]
+    names = [effect.name for effect in truth]
+    if {"coulomb_friction", "stribeck_friction"} <= set(names):
+        coulomb = truth[names.index("coulomb_friction")]
+
+        def raised(values, coulomb_values):
+            return values | {"Fc_N": values["Fc_N"] + coulomb_values["Fc_N"], "Fs_N": values["Fs_N"] + coulomb_values["Fc_N"]}
+        truth = [dataclasses.replace(e, parameters=raised(e.parameters, coulomb.parameters),
+                                     command_units=raised(e.command_units, coulomb.command_units),
+                                     share=max(e.share, coulomb.share))
+                 if e.name == "stribeck_friction" else e for e in truth if e.name != "coulomb_friction"]
+    return truth
 
 
 def _summary(results):
