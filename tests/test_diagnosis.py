@@ -572,3 +572,16 @@ def test_a_step_time_searched_over_the_run_is_tested_at_the_supremums_critical_v
     e = rng.standard_normal(n) + 0.5 * (t >= 4.0)
     found = _change_point(t, v, e, 1e-4)
     assert found is not None and found[0] == pytest.approx(4.0, abs=0.3)
+
+
+def test_a_mass_change_that_leaves_no_mass_or_a_gain_that_reverses_the_force_is_not_physical():
+    """Against --sim, a force gain and a mass change nearly collinear can pair up in opposite directions (blind
+    seed 4 case 083 gave a gain of 0.40 beside dM = −4.5 kg of a 4.3 kg axis); the simulator's catalogue has
+    neither a mass ≤ 0 nor a gain ≤ 0."""
+    from workbench.diagnosis import Term, _physical
+
+    column = np.zeros((10, 1))
+    mass = Term("mass_change", column, lambda c, _: {"dM_kg": c[0]}, "", "", {"nominal_mass_kg": 4.3})
+    assert _physical(mass, np.array([-4.0])) and not _physical(mass, np.array([-4.5]))
+    gain = Term("force_gain", column, lambda c, _: {"gain": 1.0 / (1.0 + c[0])}, "", "")
+    assert _physical(gain, np.array([1.5])) and not _physical(gain, np.array([-1.2]))

@@ -292,6 +292,8 @@ class _Rows:
     held_direction: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
+    #: with --sim, the simulation model's moving mass (kg), which a mass change must leave positive
+    nominal_mass_kg: float | None = None
 
 
 def _rows(parts: list, cutoff_hz: float) -> _Rows:
@@ -438,7 +440,8 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
     if with_sim and "mass_change" not in names:
         terms.append(Term("mass_change", single["mass_change"][:, None], lambda c, _: {"dM_kg": c[0]},
                           "acceleration: the force command scales with a",
-                          "the moving mass differs from the simulation's (a payload)"))
+                          "the moving mass differs from the simulation's (a payload)",
+                          {"nominal_mass_kg": rows.nominal_mass_kg}))
     if with_sim and "command_delay" not in names:
         terms.append(Term("command_delay", (rows.jerk * on)[:, None],
                           lambda c, context: {"delay_s": c[0] / context["mass"]},
@@ -738,7 +741,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     base_fit, _ = _fit(base[train], target[train])
     mass_estimate = nominal_info["mass"] if nominal_info is not None else float(base_fit[0])
     if nominal_info is not None:
-        rows = dataclasses.replace(rows, force_nominal=known)
+        rows = dataclasses.replace(rows, force_nominal=known, nominal_mass_kg=nominal_info["mass"])
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
@@ -1118,7 +1121,12 @@ def _columns_of(term_id: str, accepted: list, offset: int) -> np.ndarray:
 
 
 def _physical(term: Term, coefficients: np.ndarray) -> bool:
-    """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, delay ≥ 0)."""
+    """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, delay ≥ 0, a mass
+    that stays positive, a gain > 0)."""
+    if term.id == "mass_change":
+        return term.shape["nominal_mass_kg"] + coefficients[0] > 0
+    if term.id == "force_gain":
+        return 1.0 + coefficients[0] > 0
     if term.id == "coulomb_friction":
         return coefficients[0] > 0
     if term.id == "stribeck_friction":
