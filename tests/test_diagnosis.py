@@ -581,7 +581,7 @@ def test_a_mass_change_that_leaves_no_mass_or_a_gain_that_reverses_the_force_is_
     from workbench.diagnosis import Term, _physical
 
     column = np.zeros((10, 1))
-    mass = Term("mass_change", column, lambda c, _: {"dM_kg": c[0]}, "", "", {"nominal_mass_kg": 4.3})
-    assert _physical(mass, np.array([-4.0])) and not _physical(mass, np.array([-4.5]))
+    mass = Term("mass_change", column, lambda c, _: {"dM_kg": 4.3 * c[0]}, "", "")  # in units of the 4.3 kg
+    assert _physical(mass, np.array([-4.0 / 4.3])) and not _physical(mass, np.array([-4.5 / 4.3]))
     gain = Term("force_gain", column, lambda c, _: {"gain": 1.0 / (1.0 + c[0])}, "", "")
     assert _physical(gain, np.array([1.5])) and not _physical(gain, np.array([-1.2]))

@@ -292,7 +292,7 @@ class _Rows:
     held_direction: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
-    #: with --sim, the simulation model's moving mass (kg), which a mass change must leave positive
+    #: with --sim, the simulation model's moving mass (kg): the unit of a mass change's coefficient, which must stay > −1
     nominal_mass_kg: float | None = None
 
 
@@ -438,10 +438,12 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         if found is not None:
             terms.append(_ripple_term(rows, found[0], on))
     if with_sim and "mass_change" not in names:
-        terms.append(Term("mass_change", single["mass_change"][:, None], lambda c, _: {"dM_kg": c[0]},
+        # in units of the simulation's mass, as the force gain is in units of its force: each must stay > −1
+        mass = rows.nominal_mass_kg
+        terms.append(Term("mass_change", single["mass_change"][:, None] * mass,
+                          lambda c, _, mass=mass: {"dM_kg": c[0] * mass},
                           "acceleration: the force command scales with a",
-                          "the moving mass differs from the simulation's (a payload)",
-                          {"nominal_mass_kg": rows.nominal_mass_kg}))
+                          "the moving mass differs from the simulation's (a payload)"))
     if with_sim and "command_delay" not in names:
         terms.append(Term("command_delay", (rows.jerk * on)[:, None],
                           lambda c, context: {"delay_s": c[0] / context["mass"]},
@@ -1123,9 +1125,7 @@ def _columns_of(term_id: str, accepted: list, offset: int) -> np.ndarray:
 def _physical(term: Term, coefficients: np.ndarray) -> bool:
     """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, delay ≥ 0, a mass
     that stays positive, a gain > 0)."""
-    if term.id == "mass_change":
-        return term.shape["nominal_mass_kg"] + coefficients[0] > 0
-    if term.id == "force_gain":
+    if term.id in ("mass_change", "force_gain"):  # relative changes of the simulation's mass and force
         return 1.0 + coefficients[0] > 0
     if term.id == "coulomb_friction":
         return coefficients[0] > 0
