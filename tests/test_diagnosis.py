@@ -585,3 +585,23 @@ def test_a_mass_change_that_leaves_no_mass_or_a_gain_that_reverses_the_force_is_
     assert _physical(mass, np.array([-4.0 / 4.3])) and not _physical(mass, np.array([-4.5 / 4.3]))
     gain = Term("force_gain", column, lambda c, _: {"gain": 1.0 / (1.0 + c[0])}, "", "")
     assert _physical(gain, np.array([1.5])) and not _physical(gain, np.array([-1.2]))
+
+
+def test_a_mass_change_the_simulation_shows_against_its_own_model_is_not_shared_when_the_run_lacks_it():
+    """The generator's case 083 of seed 4 (a true mass change of −0.32 kg): the simulation's loop answered its
+    sensor noise with 7× the recording's force and showed a mass change of −51 % against its own model. Kept as
+    shared, it swamped the recording's own; sized on the simulation it raises the recording's error, so it is
+    not shared, and the recording's mass change is found on the recording's rows with its sign."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    spec = case_specs(4)[83]
+    assert spec.name == "083-table-mass_change"
+    case = build_case(spec)
+    (truth,) = case.truth
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert set(effects) == {"mass_change"}
+    low, high = effects["mass_change"]["ci95"]["dM_kg"]
+    assert high < 0.0 and truth.parameters["dM_kg"] < 0.0
+    assert effects["mass_change"]["parameters"]["dM_kg"] == pytest.approx(truth.parameters["dM_kg"], rel=0.5)
+    assert "mass_change" not in {entry["id"] for entry in report["shared_with_sim"]}

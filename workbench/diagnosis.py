@@ -747,16 +747,30 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
+    reference_rms = None
     if sim is not None and paired is None:
-        sim_only = ~is_real
-        shared = _select(rows, target, base, sim_only & train, [], np.ones_like(train), threshold,
+        sim_rows = ~is_real & train
+        shared = _select(rows, target, base, sim_rows, [], np.ones_like(train), threshold,
                          with_sim=True, only=("force_ripple", "mass_change", "force_gain", "coulomb_friction",
                                               "stribeck_friction", "load_force", "position_spring"))
-        # a shared ripple (the table's look-up error) is sized in each recording on its own: the table's error
-        # depends on the force it is asked for, and so differs between runs at another force level
-        base = np.column_stack([base] + [np.column_stack([t.columns * is_real[:, None], t.columns * ~is_real[:, None]])
-                                         if t.id == "force_ripple" else t.columns for t in shared])
-        base_names += [f"shared_{t.id}" for t in shared]
+        shared = _shared_by_recording(shared, base, target, sim_rows, is_real & train)
+        # the shared terms are sized on the simulation's rows and carried to the recording's as known force, and the
+        # recording's own terms are then chosen on its rows alone (the simulation's residual, another run's, can be
+        # far larger and would swamp their tests); but a shared ripple (the table's look-up error) is sized in the
+        # recording on its own: the table's error depends on the force asked of it, and so differs between runs
+        sim_design = np.column_stack([base] + [t.columns for t in shared])
+        sim_fit, sim_residual = _fit(sim_design[sim_rows], target[sim_rows])
+        reference_rms = _rms(sim_residual)
+        widths = [t.columns.shape[1] for t in shared]
+        carried = np.zeros(rows.t.size)
+        for term, coefficients in zip(shared, np.split(sim_fit[base.shape[1]:], np.cumsum(widths)[:-1])):
+            if term.id != "force_ripple":
+                carried += term.columns @ coefficients
+        known = known + carried * is_real
+        target = rows.force - known
+        base = np.column_stack([base] + [t.columns * is_real[:, None] for t in shared if t.id == "force_ripple"])
+        base_names += [f"shared_{t.id}" for t in shared if t.id == "force_ripple"]
+        train = train & is_real
 
     nominal_train_fit, _ = _fit(base[train], target[train])
     nominal_prediction = known + base @ nominal_train_fit
@@ -858,7 +872,6 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                          for n, v in nominal_info["effects"]] + model_effects
 
     real_rows = is_real
-    reference_rms = _rms(parameter_residual[~is_real]) if sim is not None and paired is None else None
     unexplained = _unexplained(rows, parameter_residual, real_rows, threshold, force_rms, real.rate_hz,
                                recording_rows > 0, reference_rms)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted,
@@ -1014,6 +1027,27 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
         term = accepted.pop(failing)
         dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
     return _load_into_spring(accepted, rows, train, real)
+
+
+def _shared_by_recording(shared: list, base: np.ndarray, target: np.ndarray, sim_rows: np.ndarray,
+                         real_rows: np.ndarray) -> list:
+    """The terms of ``shared`` (found on the simulation's rows) that the recording shares: a term other than a
+    ripple is dropped, the worst first, while leaving it out lowers the squared error on ``real_rows`` of the
+    fit on ``sim_rows`` (a simulation whose loop answered its sensor noise with far more force than the recording's
+    showed a mass change of -51 % against its own model, one that the recording's run did not make)."""
+    kept = list(shared)
+
+    def real_error(terms):
+        design = np.column_stack([base] + [t.columns for t in terms if t.id != "force_ripple"])
+        coefficients, _ = _fit(design[sim_rows], target[sim_rows])
+        residual = (target - design @ coefficients)[real_rows]
+        return float(residual @ residual)
+    while True:
+        now = real_error(kept)
+        without = [(real_error(kept[:i] + kept[i + 1:]), i) for i, t in enumerate(kept) if t.id != "force_ripple"]
+        if not without or min(without)[0] >= now:
+            return kept
+        kept.pop(min(without)[1])
 
 
 def _first_failing(accepted, base, target, train, folds, threshold) -> int | None:
