@@ -605,3 +605,18 @@ def test_a_mass_change_the_simulation_shows_against_its_own_model_is_not_shared_
     assert high < 0.0 and truth.parameters["dM_kg"] < 0.0
     assert effects["mass_change"]["parameters"]["dM_kg"] == pytest.approx(truth.parameters["dM_kg"], rel=0.5)
     assert "mass_change" not in {entry["id"] for entry in report["shared_with_sim"]}
+
+
+def test_a_ripple_the_simulation_shows_too_on_a_short_travel_is_not_a_finding():
+    """The generator's null case 075 of seed 5: a PRBS of ±0.33 mm whose run and --sim differ in their noise. The
+    table's look-up error is a smooth force along that travel, which both runs show at every period from 0.21 to
+    0.46 mm; the recording's ripple at 0.2 mm, with the simulation's at the same period not told apart from it, is
+    reported as ambiguous with the look-up's ripple, not as a force ripple."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(5)[75])
+    assert case.name == "075-table-null" and case.description["experiment"] == "prbs"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    assert report["effects"] == []
+    (entry,) = [a for a in report["ambiguous"] if "simulation_amplitude_N" in a]
+    assert entry["ids"] == ["force_ripple", "lookup_ripple"] and entry["period_m"] < 0.66e-3 / 2.5

@@ -747,7 +747,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
-    reference_rms = None
+    reference_rms = sim_design = sim_rows = None
     if sim is not None and paired is None:
         sim_rows = ~is_real & train
         shared = _select(rows, target, base, sim_rows, [], np.ones_like(train), threshold,
@@ -805,6 +805,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                              0 if nominal_info is None else None)
     if nominal_info is not None and nominal_info.get("pole_pitch_m"):
         ambiguous += _lookup_ripples(rows, target, base, accepted, selection & is_real, nominal_info["pole_pitch_m"])
+    if sim is not None and paired is None:
+        ambiguous += _ripples_the_simulation_shows(rows, target, base, accepted, selection & is_real, sim_design,
+                                                   sim_rows, ambiguous)
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
@@ -1248,6 +1251,44 @@ def _lookup_ripples(rows, target, base, accepted, on, pitch) -> list:
                                        f"{100 * min(share, 1):.0f} % as well scaled with the force command: the "
                                        "table's own look-up error, which the simulation shows only at its own "
                                        "force level, cannot be told from a ripple of other cause here"})
+    return out
+
+
+def _ripples_the_simulation_shows(rows, target, base, accepted, on, sim_design, sim_rows, ambiguous) -> list:
+    """Accepted ripples (fitted on the rows ``on``) that the simulation shows too: significant (HAC, 95 %) at the
+    same period on its rows ``sim_rows`` beside its model and shared terms (``sim_design``), and not told apart
+    from the recording's (the difference of the two sin/cos pairs within its 95 % HAC region). On a short travel
+    the table's look-up error is a smooth force along the few periods it spans, which ripples of any period there
+    fit; its size and phase differ between runs of another force or noise (a PRBS of ±0.33 mm showed 0.16–0.25 N
+    at every period from 0.21 to 0.46 mm in both runs). Ripples already in ``ambiguous`` are skipped."""
+    out = []
+    critical = stats.chi2.ppf(0.95, 2)
+    for index, term in enumerate(accepted):
+        period = term.shape.get("period_m")
+        if term.id != "force_ripple" or any(group.get("period_m") == period for group in ambiguous):
+            continue
+        kept = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])[on]
+        own = np.column_stack([kept, term.columns[on]])
+        c_real, r_real = _fit(own, target[on])
+        cov_real = _hac_covariance(own, r_real)[-2:, -2:]
+        ripple = -_ripple_columns(rows.x[sim_rows], rows.v[sim_rows], period, rows.cutoff_hz)
+        theirs = np.column_stack([sim_design[sim_rows], ripple])
+        c_sim, r_sim = _fit(theirs, target[sim_rows])
+        cov_sim = _hac_covariance(theirs, r_sim)[-2:, -2:]
+        difference = c_real[-2:] - c_sim[-2:]
+        try:
+            shown = float(c_sim[-2:] @ np.linalg.solve(cov_sim, c_sim[-2:])) > critical
+            apart = float(difference @ np.linalg.solve(cov_real + cov_sim, difference)) > critical
+        except np.linalg.LinAlgError:
+            continue
+        if shown and not apart:
+            amplitude = float(np.hypot(*c_sim[-2:]))
+            out.append({"ids": ["force_ripple", "lookup_ripple"], "chosen_for_fit": "force_ripple",
+                        "period_m": period, "simulation_amplitude_N": amplitude,
+                        "explanation": f"the simulation shows a ripple of period {period * 1e3:.4g} mm too "
+                                       f"({amplitude:.3g} N, against {float(np.hypot(*c_real[-2:])):.3g} N here), "
+                                       "not told apart from this one: the table's own look-up error, which "
+                                       "differs between runs, cannot be told from a ripple of other cause here"})
     return out
 
 
