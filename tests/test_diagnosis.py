@@ -620,3 +620,23 @@ def test_a_ripple_the_simulation_shows_too_on_a_short_travel_is_not_a_finding():
     assert report["effects"] == []
     (entry,) = [a for a in report["ambiguous"] if "simulation_amplitude_N" in a]
     assert entry["ids"] == ["force_ripple", "lookup_ripple"] and entry["period_m"] < 0.66e-3 / 2.5
+
+
+def test_a_ripple_refined_against_the_edge_of_another_ripples_band_is_its_side_band():
+    """A ripple's period is refined by least squares, but not to within the spectrum's resolution of another
+    ripple's: a candidate whose least error lies at the edge of that band is the other's side band (an error of
+    the other's period or size leaves one), not a ripple of its own, and says so; a ripple of its own is not."""
+    from workbench.diagnosis import _refine_ripple, _ripple_term, _rows, prepare
+
+    t, x = _two_sines()
+    period, own_period = 5e-3, 3.5e-3
+    data = prepare(_by_hand(x, 0.5 * np.sin(2 * np.pi * x / period) + 0.3 * np.sin(2 * np.pi * x / own_period)))
+    rows = _rows([data], data.cutoff_hz)
+    on = np.ones(rows.t.size)
+    design = np.column_stack([rows.a, rows.v, rows.jerk])
+    near = _ripple_term(rows, 0.95 * period, on)
+    refined, pinned = _refine_ripple(near, rows, design, rows.force, on.astype(bool), on, avoid=(period,))
+    assert pinned and refined.shape["period_m"] < period
+    apart = _ripple_term(rows, 0.97 * own_period, on)
+    refined, pinned = _refine_ripple(apart, rows, design, rows.force, on.astype(bool), on, avoid=(period,))
+    assert not pinned and refined.shape["period_m"] == pytest.approx(own_period, rel=0.005)

@@ -411,10 +411,9 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                 grid = best[1] * np.geomspace(1 / ratio, ratio, 11)
         if best is not None:
             _, vs, column = best
-            index = names.index("coulomb_friction")
 
-            def parameters(c, context, vs=vs, index=index):
-                fc = context["coefficients"][index][0]
+            def parameters(c, context, vs=vs):
+                fc = context["by_id"]["coulomb_friction"][0]
                 return {"Fc_N": fc, "Fs_N": fc + c[0], "vs_m_s": vs}
             terms.append(Term("stribeck_friction", column, parameters,
                               f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s",
@@ -505,31 +504,37 @@ def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
 
 
 def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarray, train: np.ndarray,
-                   on: np.ndarray, avoid: tuple = ()) -> Term:
-    """The ripple's period moved to the least training error of the whole design (a local search within
-    ±RIPPLE_SEARCH_SHARE of the spectral peak, or within the spectrum's resolution, period / travel, when that
-    is wider; then around the best point), not to within that resolution of the periods ``avoid`` (the other
-    ripples): an error of the period leaves side bands in the residual that would otherwise be taken for
-    further ripples."""
+                   on: np.ndarray, avoid: tuple = ()) -> tuple:
+    """``(term, pinned)``: the ripple's period moved to the least training error of the whole design (a local
+    search within ±RIPPLE_SEARCH_SHARE of the spectral peak, or within the spectrum's resolution, period /
+    travel, when that is wider; then around the best point), not to within that resolution of the periods
+    ``avoid`` (the other ripples): an error of the period leaves side bands in the residual that would
+    otherwise be taken for further ripples. ``pinned`` when the least error lies at the edge of another
+    ripple's band, within the first grid's step: the ripple is that one's side band, not a ripple of its own."""
     period = term.shape["period_m"]
     x, v, X, y = rows.x[train], rows.v[train], design[train], target[train]
     weight = on[train][:, None]
     travel = max(float(np.ptp(x)), period)
     half = max(RIPPLE_SEARCH_SHARE, period / travel)
 
+    def band(q):
+        return max(0.03, 0.5 * q / travel)
+
     def error(p):
-        if any(abs(math.log(p / q)) < max(0.03, 0.5 * q / travel) for q in avoid):
+        if any(abs(math.log(p / q)) < band(q) for q in avoid):
             return math.inf
         trial = np.column_stack([X, _ripple_columns(x, v, p, rows.cutoff_hz) * weight])
         _, r = _fit(trial, y)
         return float(r @ r)
+    step = half / 10
     for _ in range(3):
         grid = period * np.linspace(1 - half, 1 + half, 21)
         errors = [error(p) for p in grid]
         if np.isfinite(min(errors)):
             period = float(grid[int(np.argmin(errors))])
         half /= 10
-    return _ripple_term(rows, period, on)
+    pinned = any(abs(math.log(period / q)) < band(q) + step for q in avoid)
+    return _ripple_term(rows, period, on), pinned
 
 
 def _change_point(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: float) -> tuple | None:
@@ -831,7 +836,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         all_coefficients[step] = c[step]
         covariance[np.ix_(step, step)] = _hac_covariance(levelled, r)[np.ix_(step, step)]
     blocks = np.split(all_coefficients, split_points[:-1])
-    context = {"coefficients": blocks[1:], "mass": mass_estimate}
+    # the terms' coefficients by id (a term another completes is one of a kind): the term they complete may have
+    # moved in the list since the candidate was built, when a term before it was dropped
+    context = {"by_id": {term.id: block for term, block in zip(accepted, blocks[1:])}, "mass": mass_estimate}
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
     nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
@@ -1019,12 +1026,15 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
     for _ in range(MAX_TERMS):  # rounds of forward selection, ripple refinement and the backward check
         accepted = _forward(accepted, rows, target, base, train, folds, real, threshold, with_sim=with_sim,
                             only=only, step_rows=step_rows, dropped=dropped)
+        side_band = None
         for index, term in enumerate(accepted):  # a ripple's period refined again beside the terms chosen after it
             if term.id == "force_ripple":
                 others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
                 avoid = tuple(t.shape["period_m"] for j, t in enumerate(accepted) if j != index and t.id == "force_ripple")
-                accepted[index] = _refine_ripple(term, rows, others, target, train, real.astype(float), avoid)
-        failing = _first_failing(accepted, base, target, train, folds, threshold)
+                accepted[index], pinned = _refine_ripple(term, rows, others, target, train, real.astype(float), avoid)
+                if pinned and side_band is None:
+                    side_band = index
+        failing = side_band if side_band is not None else _first_failing(accepted, base, target, train, folds, threshold)
         if failing is None:
             break
         term = accepted.pop(failing)
@@ -1087,7 +1097,11 @@ def _forward(accepted, rows, target, base, train, folds, real, threshold, *, wit
         (_, trial, coefficients, _), term = min(trials, key=lambda pair: pair[0][0])
         if term.id == "force_ripple":
             avoid = tuple(t.shape["period_m"] for t in accepted if t.id == "force_ripple")
-            term = _refine_ripple(term, rows, design, target, train, real.astype(float), avoid)
+            refined, pinned = _refine_ripple(term, rows, design, target, train, real.astype(float), avoid)
+            if pinned:  # a side band of an accepted ripple: neither period is offered again
+                dropped.update((term.shape["period_m"], refined.shape["period_m"]))
+                continue
+            term = refined
             trial = np.column_stack([design, term.columns])
             coefficients, _ = _fit(trial[train], target[train])
         full_residual = target - trial @ coefficients
