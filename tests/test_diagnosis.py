@@ -640,3 +640,20 @@ def test_a_ripple_refined_against_the_edge_of_another_ripples_band_is_its_side_b
     apart = _ripple_term(rows, 0.97 * own_period, on)
     refined, pinned = _refine_ripple(apart, rows, design, rows.force, on.astype(bool), on, avoid=(period,))
     assert not pinned and refined.shape["period_m"] == pytest.approx(own_period, rel=0.005)
+
+
+def test_a_stribeck_hump_on_moves_is_named_by_its_robust_wald_statistic():
+    """The generator's case 077 of seed 0: a Stribeck friction (Fs 1.63 Fc, 5 % of the force command) on point-to-
+    point moves with their rests. The rows at rest make the residual long-correlated (n_eff 183 of 1490 rows):
+    BIC in its likelihood form refused the hump, whose HAC Wald statistic is 409, and named the friction Coulomb.
+    In its Wald form (HAC Wald > ln n_eff) the hump is named, with Fc and Fs within 10 %; slowing towards rest
+    and speeding up from it, its two halves are not told apart."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(0)[77])
+    (truth,) = case.truth
+    assert case.name == "077-generic-stribeck_friction" and case.description["experiment"] == "moves"
+    effects = {e["id"]: e["parameters"] for e in diagnose(blind(case.recording), axis=case.axis).report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    for name in ("Fc_N", "Fs_N"):
+        assert effects["stribeck_friction"][name] == pytest.approx(truth.command_units[name], rel=0.1)

@@ -6,9 +6,9 @@ coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocit
 searched on a grid or by a spectrum and then held). Candidates of the effect catalogue
 (:mod:`workbench.effects`) are added by forward selection, and dropped again when a later term makes them
 redundant; a term is accepted only when it lowers the held-out error (time blocks of the recording held out
-in turn, or another recording), lowers an information criterion
-computed with the effective number of samples of the correlated residual, is larger than its
-Newey–West (HAC) 95 % interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
+in turn, or another recording), passes an information criterion (BIC's penalty with the effective number of
+samples of the correlated residual, on its Newey–West (HAC) Wald statistic), is larger than its HAC 95 %
+interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
 What remains is described as unexplained residual (frequency, position, velocity, time) in N.
 With a ``--sim`` of the same run, the simulation's own residual is subtracted sample by sample when that
 predicts the held-out force better than the fitted nominal lag; a chosen ripple's period is refined by
@@ -216,10 +216,6 @@ def _effective_samples(residual: np.ndarray) -> float:
     return float(n / max(tau, 1.0))
 
 
-def _bic(residual: np.ndarray, parameters: int, n_eff: float) -> float:
-    return n_eff * math.log(max(float(residual @ residual) / residual.size, 1e-300)) + parameters * math.log(n_eff)
-
-
 def _delta(function, coefficients: np.ndarray, covariance: np.ndarray) -> tuple:
     """Values and standard errors of ``function(coefficients)`` (a dict of floats) by the delta method."""
     values = function(coefficients)
@@ -268,6 +264,9 @@ class Term:
     #: the accepted term this one completes into one effect (Stribeck's hump completes a Coulomb friction):
     #: the size test takes the two together, the other tests this term's own columns
     completes: str = ""
+    #: (N, 2) a function of speed's one column split into the rows slowing towards rest and those speeding up
+    #: from it: the friction acts alike on both, the breakaway after a stick (a transient) only on the second
+    speeding_split: np.ndarray | None = None
 
 
 def _sign(v: np.ndarray, floor: float) -> np.ndarray:
@@ -411,6 +410,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                 grid = best[1] * np.geomspace(1 / ratio, ratio, 11)
         if best is not None:
             _, vs, column = best
+            speeding = (rows.v * rows.a > 0)[:, None]
 
             def parameters(c, context, vs=vs):
                 fc = context["by_id"]["coulomb_friction"][0]
@@ -418,7 +418,8 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             terms.append(Term("stribeck_friction", column, parameters,
                               f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s",
                               "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs},
-                              completes="coulomb_friction"))
+                              completes="coulomb_friction",
+                              speeding_split=np.column_stack([column * ~speeding, column * speeding])))
     if "load_force" not in names and "position_spring" not in names:
         terms.append(Term("load_force", single["load_force"][:, None], lambda c, _: {"F_N": c[0]},
                           "everywhere: a constant offset of the force command",
@@ -1019,8 +1020,8 @@ def _held_out_ssr(design: np.ndarray, target: np.ndarray, rows: np.ndarray, fold
 def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows=None) -> list:
     """Forward selection of catalogue terms, each round followed by a backward check: a term that no longer
     passes the tests beside the terms chosen after it (a spring that stood in for a step) is dropped, and not
-    offered again. The tests (see the module docstring): size, BIC and HAC on the rows ``train``, the held-out
-    error on the masks ``folds`` (none: no held-out test)."""
+    offered again. The tests (see the module docstring): size, BIC (Wald form) and HAC on the rows ``train``,
+    the held-out error on the masks ``folds`` (none: no held-out test)."""
     accepted: list = []
     dropped: set = set()  # ids, and the periods of dropped ripples (other ripples stay candidates)
     for _ in range(MAX_TERMS):  # rounds of forward selection, ripple refinement and the backward check
@@ -1111,18 +1112,17 @@ def _forward(accepted, rows, target, base, train, folds, real, threshold, *, wit
 
 
 def _baseline(design: np.ndarray, target: np.ndarray, train: np.ndarray, folds: list) -> tuple:
-    """What a candidate is measured against: (effective samples, BIC, held-out error) of ``design``."""
+    """What a candidate is measured against: (effective samples, held-out error) of ``design``."""
     _, residual = _fit(design[train], target[train])
-    n_eff = _effective_samples(residual)
     held_out = _held_out_ssr(design, target, train, folds) if folds else 0.0
-    return n_eff, _bic(residual, design.shape[1], n_eff), held_out
+    return _effective_samples(residual), held_out
 
 
 def _trial(term, design, accepted, base_width, target, train, folds, threshold, now) -> tuple | None:
     """``term`` added to ``design`` (the base and the ``accepted`` terms' columns): (score, design, coefficients,
-    training residual) when it passes the size, BIC, HAC, sign and held-out tests against ``now`` (see
+    training residual) when it passes the size, BIC (Wald form), HAC, sign and held-out tests against ``now`` (see
     :func:`_baseline`), else None. The score is the held-out error (without folds, the training error)."""
-    n_eff, bic_now, held_out_now = now
+    n_eff, held_out_now = now
     trial = np.column_stack([design, term.columns])
     c, r = _fit(trial[train], target[train])
     if not np.all(np.isfinite(c)):
@@ -1137,26 +1137,31 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
     _, apart = _fit(design[train], own)
     if float(np.sum(apart**2)) <= (1 - COLLINEAR_SHARE) * float(np.sum(own**2)):
         return None
-    if _bic(r, trial.shape[1], n_eff) >= bic_now:
-        return None
     cov = _hac_covariance(trial[train], r)[np.ix_(tested, tested)]
     try:
         wald = float(c[tested] @ np.linalg.solve(cov, c[tested]))
     except np.linalg.LinAlgError:
         return None
-    if not wald > stats.chi2.ppf(0.95, tested.size) or not _physical(term, c[-k:]):
+    if not wald > max(stats.chi2.ppf(0.95, tested.size), tested.size * np.log(n_eff)) or not _physical(term, c[-k:]):
         return None
+    if term.speeding_split is not None:
+        # the same function of speed slowing down and speeding up: the two halves' coefficients not told apart
+        split = np.column_stack([design, term.speeding_split])
+        cs, rs = _fit(split[train], target[train])
+        cov_split = _hac_covariance(split[train], rs)[-2:, -2:]
+        contrast = np.array([1.0, -1.0])
+        variance = float(contrast @ cov_split @ contrast)
+        if not variance > 0 or float(contrast @ cs[-2:]) ** 2 / variance > stats.chi2.ppf(0.95, 1):
+            return None
     score = _held_out_ssr(trial, target, train, folds) if folds else float(r @ r)
     if folds and not score < held_out_now * (1 - 1e-3):
         return None
     if term.essential:
         # the essential columns must earn their place beside the others alone (a spring's slope beside its
-        # constant, which alone is a load): BIC and held-out error against the term without them
+        # constant, which alone is a load): their Wald statistic above, and the held-out error against the term
+        # without them
         rest = [j for j in range(k) if j not in term.essential]
         nested = np.column_stack([design, term.columns[:, rest]])
-        _, r_nested = _fit(nested[train], target[train])
-        if _bic(r, trial.shape[1], n_eff) >= _bic(r_nested, nested.shape[1], n_eff):
-            return None
         if folds and not score < _held_out_ssr(nested, target, train, folds) * (1 - 1e-3):
             return None
     return score, trial, c, r
