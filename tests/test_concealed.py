@@ -162,3 +162,14 @@ def test_table_model_files_still_read_as_before(tmp_path):
     model.write_text('[axes.x]\nmoving_mass_kg = 1.6\n\n[[effects]]\nname = "load_force"\nF_N = 1.0\n')
     parsed = read_model_file(model)
     assert parsed.generic is None and parsed.table.x.moving_mass_kg == 1.6 and parsed.effects[0].name == "load_force"
+
+
+def test_a_draw_whose_loop_cannot_hold_its_effect_is_drawn_again():
+    """Seed 5's case 082: on one of its draws even a delay of one sample (5 kHz) leaves the loop unstable after
+    every shrinking, and that run diverged (force command 1e171 N, an overflow). Such a draw is given up for the
+    next; the case built holds the reference, and its data are finite."""
+    case = build_case(case_specs(5)[82])
+    channel = case.recording.channel(f"{case.axis}/position_loop")
+    assert np.all(np.isfinite(channel[f"{case.axis}/force_cmd"]))
+    assert np.max(np.abs(channel[f"{case.axis}/ref"] - channel[f"{case.axis}/pos_true"])) < 2e-3
+    assert [effect.name for effect in case.truth] == ["command_delay"]

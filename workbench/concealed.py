@@ -337,9 +337,14 @@ def _stable(recording: Recording, axis: str) -> bool:
     return bool(np.all(np.isfinite(error)) and np.max(np.abs(error)) < 2e-3)
 
 
+class _Unstable(Exception):
+    """A draw whose loop does not hold the reference with its effects, however much they are shrunk."""
+
+
 def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, period: float) -> tuple:
     """Shrink every effect that shows in the position by more than ``noise`` (RMS), or all of them while
-    the loop does not hold the reference, a few times at most."""
+    the loop does not hold the reference, a few times at most; :class:`_Unstable` when the loop never holds
+    it (a delay of one sample can be too much for a loop of little phase margin)."""
     for _ in range(_HIDE_ATTEMPTS):
         full = run(effects)
         if not _stable(full, axis):
@@ -351,6 +356,8 @@ def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, p
             return effects, full, contributions
         effects = [_scaled(e, 0.5, period) if i in loud else e for i, e in enumerate(effects)]
     full = run(effects)
+    if not _stable(full, axis):
+        raise _Unstable
     return effects, full, _measure(run, effects, axis, full, command_gain)
 
 
@@ -481,10 +488,15 @@ def build_case(spec: CaseSpec) -> ConcealedCase:
     rng = np.random.default_rng(spec.seed)
     best, best_score = None, -1.0
     for _ in range(_DRAWS if spec.effects else 1):
-        case = draw(spec, rng)
+        try:
+            case = draw(spec, rng)
+        except _Unstable:
+            continue
         score = _concealment(case, spec) if spec.effects else 1.0
         if score > best_score:
             best, best_score = case, score
         if best_score >= 0.5:
             break
+    if best is None:
+        raise RuntimeError(f"case {spec.name}: in {_DRAWS} draws the loop did not hold the reference with its effects")
     return best
