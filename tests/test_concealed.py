@@ -167,7 +167,8 @@ def test_table_model_files_still_read_as_before(tmp_path):
 def test_a_draw_whose_loop_cannot_hold_its_effect_is_drawn_again():
     """Seed 5's case 082: on one of its draws even a delay of one sample (5 kHz) leaves the loop unstable after
     every shrinking, and that run diverged (force command 1e171 N, an overflow). Such a draw is given up for the
-    next; the case built holds the reference, and its data are finite."""
+    next (one that merely leaves the reference by more than 2 mm is kept, as before); the case built holds the
+    reference, and its data are finite."""
     case = build_case(case_specs(5)[82])
     channel = case.recording.channel(f"{case.axis}/position_loop")
     assert np.all(np.isfinite(channel[f"{case.axis}/force_cmd"]))

@@ -338,13 +338,20 @@ def _stable(recording: Recording, axis: str) -> bool:
 
 
 class _Unstable(Exception):
-    """A draw whose loop does not hold the reference with its effects, however much they are shrunk."""
+    """A draw whose loop diverges with its effects, however much they are shrunk."""
+
+
+def _diverged(recording: Recording, axis: str) -> bool:
+    """The position error is not finite or beyond 1 m, far outside any travel here (the loop ran away)."""
+    channel = recording.channel(f"{axis}/position_loop")
+    error = channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"]
+    return not (np.all(np.isfinite(error)) and np.max(np.abs(error)) < 1.0)
 
 
 def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, period: float) -> tuple:
     """Shrink every effect that shows in the position by more than ``noise`` (RMS), or all of them while
-    the loop does not hold the reference, a few times at most; :class:`_Unstable` when the loop never holds
-    it (a delay of one sample can be too much for a loop of little phase margin)."""
+    the loop does not hold the reference, a few times at most; :class:`_Unstable` when the loop then still
+    diverges (a delay of one sample can be too much for a loop of little phase margin)."""
     for _ in range(_HIDE_ATTEMPTS):
         full = run(effects)
         if not _stable(full, axis):
@@ -356,7 +363,7 @@ def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, p
             return effects, full, contributions
         effects = [_scaled(e, 0.5, period) if i in loud else e for i, e in enumerate(effects)]
     full = run(effects)
-    if not _stable(full, axis):
+    if _diverged(full, axis):
         raise _Unstable
     return effects, full, _measure(run, effects, axis, full, command_gain)
 
@@ -498,5 +505,5 @@ def build_case(spec: CaseSpec) -> ConcealedCase:
         if best_score >= 0.5:
             break
     if best is None:
-        raise RuntimeError(f"case {spec.name}: in {_DRAWS} draws the loop did not hold the reference with its effects")
+        raise RuntimeError(f"case {spec.name}: in {_DRAWS} draws the loop diverged with its effects")
     return best
