@@ -537,6 +537,28 @@ def test_a_term_that_stood_in_for_a_drift_is_dropped():
     assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
 
 
+def test_a_stribeck_hump_beside_a_drifting_friction_is_chosen_beside_the_drift():
+    """The generator's case 005 of seed 3: a Stribeck friction (Fs 1.8 Fc) beside a viscous friction that drifts
+    over the run. The drift's correlated residual left the hump's Wald statistic at 3.9 against 4.9, and the
+    friction was named Coulomb; with the drift fitted as a nuisance, the terms are chosen again beside it, and the
+    hump is named, with Fc 9.5 % and Fs 2.0 % high."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(3)[5])
+    (truth,) = case.truth
+    assert case.name == "005-generic-stribeck_friction-outside" and case.outside_physics == ("friction_drift",)
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    (entry,) = report["effects"]
+    for name in ("Fc_N", "Fs_N"):
+        assert effects["stribeck_friction"][name] == pytest.approx(truth.command_units[name], rel=0.1)
+        # Fc is the Coulomb column's, Fs that and the hump's: both have their interval (Fc had none)
+        low, high = entry["ci95"][name]
+        assert low < entry["parameters"][name] < high
+    assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
+
+
 def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
     """A spring whose rest position lies far outside the travel (0.5 m away, 20 mm travel) is mostly a constant
     force; the ambiguity check judges a term of several columns on its tested ones (the slope), the rest kept,

@@ -793,8 +793,10 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     accepted = _select(rows, target, base, selection, folds, is_real, threshold, with_sim=sim is not None,
                        only=None, step_rows=recording_rows)
     # a significant drift of the residual (outside the catalogue: reported as unexplained when it is large enough
-    # to matter) would bias the effects' sizes, however small: it is fitted beside them as an unreported
-    # nuisance, and a term that then fails the tests (one that stood in for the drift) is dropped
+    # to matter) would bias the effects' sizes, however small, and hides the smaller ones in its correlated
+    # residual: it is fitted beside them as an unreported nuisance, a term that then fails the tests (one that
+    # stood in for the drift) is dropped, and more terms are offered beside it; but a choice that drops a term
+    # passing beside the drift is not taken (the ramps, fitted to what the terms left, stood in for a second step)
     own = selection & (recording_rows > 0)
     design = np.column_stack([base] + [t.columns for t in accepted])
     coefficients, _ = _fit(design[selection], target[selection])
@@ -803,9 +805,13 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if drift is not None:
         ramps = np.zeros((rows.t.size, 3))
         ramps[own] = drift[2]
-        while (failing := _first_failing(accepted, np.column_stack([base, ramps]), target, selection, folds,
-                                         threshold)) is not None:
+        with_ramps = np.column_stack([base, ramps])
+        while (failing := _first_failing(accepted, with_ramps, target, selection, folds, threshold)) is not None:
             accepted.pop(failing)
+        more = _select(rows, target, with_ramps, selection, folds, is_real, threshold, with_sim=sim is not None,
+                       only=None, step_rows=recording_rows, start=accepted)
+        if {t.id for t in accepted} <= {t.id for t in more}:
+            accepted = more
     # ambiguity between accepted terms and the candidates they can be mistaken for
     ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
                              0 if nominal_info is None else None)
@@ -852,16 +858,19 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     effects, model_effects = [], []
     for index, term in enumerate(accepted):
         start, stop = split_points[index], split_points[index + 1]
-        coefficients, cov = all_coefficients[start:stop], covariance[start:stop, start:stop]
+        # a term that completes another is reported as the one effect they make (Stribeck: the whole friction),
+        # its intervals from the covariance of both (Fs = Fc + the hump)
+        completed = _columns_of(term.completes, accepted, base.shape[1])
+        whole = np.r_[completed, np.arange(start, stop)]
 
-        def function(c, term=term, index=index):
+        def function(c, term=term, completed=completed.size):
             local = dict(context)
-            return {k: float(v) for k, v in term.parameters(c, local).items()}
-        values, errors = _delta(function, coefficients, cov)
+            if completed:
+                local["by_id"] = context["by_id"] | {term.completes: c[:completed]}
+            return {k: float(v) for k, v in term.parameters(c[completed:], local).items()}
+        values, errors = _delta(function, all_coefficients[whole], covariance[np.ix_(whole, whole)])
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
               if errors[k] > 0 and k not in term.shape}
-        # a term that completes another is reported as the one effect they make (Stribeck: the whole friction)
-        whole = np.r_[_columns_of(term.completes, accepted, base.shape[1]), np.arange(start, stop)]
         contribution = design[selection][:, whole] @ all_coefficients[whole]
         entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
@@ -1017,12 +1026,12 @@ def _held_out_ssr(design: np.ndarray, target: np.ndarray, rows: np.ndarray, fold
     return total
 
 
-def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows=None) -> list:
-    """Forward selection of catalogue terms, each round followed by a backward check: a term that no longer
-    passes the tests beside the terms chosen after it (a spring that stood in for a step) is dropped, and not
-    offered again. The tests (see the module docstring): size, BIC (Wald form) and HAC on the rows ``train``,
-    the held-out error on the masks ``folds`` (none: no held-out test)."""
-    accepted: list = []
+def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only, step_rows=None, start=()) -> list:
+    """Forward selection of catalogue terms after those of ``start``, each round followed by a backward check: a
+    term that no longer passes the tests beside the terms chosen after it (a spring that stood in for a step) is
+    dropped, and not offered again. The tests (see the module docstring): size, BIC (Wald form) and HAC on the
+    rows ``train``, the held-out error on the masks ``folds`` (none: no held-out test)."""
+    accepted: list = list(start)
     dropped: set = set()  # ids, and the periods of dropped ripples (other ripples stay candidates)
     for _ in range(MAX_TERMS):  # rounds of forward selection, ripple refinement and the backward check
         accepted = _forward(accepted, rows, target, base, train, folds, real, threshold, with_sim=with_sim,
