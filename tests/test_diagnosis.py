@@ -559,6 +559,23 @@ def test_a_stribeck_hump_beside_a_drifting_friction_is_chosen_beside_the_drift()
     assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
 
 
+def test_a_friction_beside_a_force_gain_is_reported_in_newtons_of_force():
+    """The generator's case 051 of seed 2: a table whose drive gives 0.925 of the commanded force, and a Coulomb
+    friction. The command is the force over the gain, so the friction's coefficient is in units of the command;
+    reported as it was (17.6 % high, about 1/g² of the truth), and written so into the model file, the
+    simulator would have applied it to the mechanics as a force. Times the gain, it is within 10 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(2)[51])
+    truth = {effect.name: effect.parameters for effect in case.truth}
+    assert set(truth) == {"force_gain", "coulomb_friction"} and case.sim_recording is not None
+    diagnosis = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6)
+    effects = {e["id"]: e["parameters"] for e in diagnosis.report["effects"]}
+    assert effects["force_gain"]["gain"] - 1 == pytest.approx(truth["force_gain"]["gain"] - 1, rel=0.1)
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(truth["coulomb_friction"]["Fc_N"], rel=0.1)
+    assert f"Fc_N = {effects['coulomb_friction']['Fc_N']!r}" in diagnosis.model_toml()
+
+
 def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
     """A spring whose rest position lies far outside the travel (0.5 m away, 20 mm travel) is mostly a constant
     force; the ambiguity check judges a term of several columns on its tested ones (the slope), the rest kept,

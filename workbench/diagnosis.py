@@ -68,6 +68,8 @@ VALIDATION_BLOCKS = 5
 #: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
 CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
               "mass_change", "command_delay", "force_gain", "step_disturbance")
+#: the effects' parameters that scale with force (N, N/m, kg): in units of the command beside a force gain
+FORCE_LIKE = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg")
 
 
 # --- data ---------------------------------------------------------------------------------------------------
@@ -846,6 +848,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     # the terms' coefficients by id (a term another completes is one of a kind): the term they complete may have
     # moved in the list since the candidate was built, when a term before it was dropped
     context = {"by_id": {term.id: block for term, block in zip(accepted, blocks[1:])}, "mass": mass_estimate}
+    command_gain = 1.0 / (1.0 + float(context["by_id"]["force_gain"][0])) if "force_gain" in ids else 1.0
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
     nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
@@ -869,6 +872,11 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                 local["by_id"] = context["by_id"] | {term.completes: c[:completed]}
             return {k: float(v) for k, v in term.parameters(c[completed:], local).items()}
         values, errors = _delta(function, all_coefficients[whole], covariance[np.ix_(whole, whole)])
+        if term.id != "force_gain":
+            # beside a force gain g the command is the force over g: a force-like coefficient, in units of the
+            # command, is g times smaller than the force the simulator's effect applies to the mechanics
+            values = {k: v * command_gain if k in FORCE_LIKE else v for k, v in values.items()}
+            errors = {k: e * command_gain if k in FORCE_LIKE else e for k, e in errors.items()}
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
               if errors[k] > 0 and k not in term.shape}
         contribution = design[selection][:, whole] @ all_coefficients[whole]
