@@ -848,7 +848,6 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     # the terms' coefficients by id (a term another completes is one of a kind): the term they complete may have
     # moved in the list since the candidate was built, when a term before it was dropped
     context = {"by_id": {term.id: block for term, block in zip(accepted, blocks[1:])}, "mass": mass_estimate}
-    command_gain = 1.0 / (1.0 + float(context["by_id"]["force_gain"][0])) if "force_gain" in ids else 1.0
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
     nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
@@ -865,18 +864,19 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         # its intervals from the covariance of both (Fs = Fc + the hump)
         completed = _columns_of(term.completes, accepted, base.shape[1])
         whole = np.r_[completed, np.arange(start, stop)]
+        # beside a force gain g the command is the force over g: a force-like coefficient, in units of the command,
+        # is g times smaller than the force the simulator's effect applies to the mechanics (its interval with g's)
+        gain = _columns_of("force_gain", accepted, base.shape[1]) if term.id != "force_gain" else np.arange(0)
 
-        def function(c, term=term, completed=completed.size):
+        def function(c, term=term, completed=completed.size, gained=gain.size):
             local = dict(context)
             if completed:
                 local["by_id"] = context["by_id"] | {term.completes: c[:completed]}
-            return {k: float(v) for k, v in term.parameters(c[completed:], local).items()}
-        values, errors = _delta(function, all_coefficients[whole], covariance[np.ix_(whole, whole)])
-        if term.id != "force_gain":
-            # beside a force gain g the command is the force over g: a force-like coefficient, in units of the
-            # command, is g times smaller than the force the simulator's effect applies to the mechanics
-            values = {k: v * command_gain if k in FORCE_LIKE else v for k, v in values.items()}
-            errors = {k: e * command_gain if k in FORCE_LIKE else e for k, e in errors.items()}
+            g = 1.0 / (1.0 + c[-1]) if gained else 1.0
+            own = c[completed:c.size - gained]
+            return {k: float(v) * (g if k in FORCE_LIKE else 1.0) for k, v in term.parameters(own, local).items()}
+        used = np.r_[whole, gain]
+        values, errors = _delta(function, all_coefficients[used], covariance[np.ix_(used, used)])
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
               if errors[k] > 0 and k not in term.shape}
         contribution = design[selection][:, whole] @ all_coefficients[whole]
