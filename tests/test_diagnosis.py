@@ -540,7 +540,7 @@ def test_a_term_that_stood_in_for_a_drift_is_dropped():
 def test_a_stribeck_hump_beside_a_drifting_friction_is_chosen_beside_the_drift():
     """The generator's case 005 of seed 3: a Stribeck friction (Fs 1.8 Fc) beside a viscous friction that drifts
     over the run. The drift's correlated residual left the hump's Wald statistic at 3.9 against 4.9, and the
-    friction was named Coulomb; with the drift fitted as a nuisance, the terms are chosen again beside it, and the
+    friction was named Coulomb; with the drift fitted as a nuisance, more terms are offered beside it, and the
     hump is named, with Fc 9.5 % and Fs 2.0 % high."""
     from workbench.concealed import blind, build_case, case_specs
 

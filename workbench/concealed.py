@@ -330,22 +330,15 @@ def _measure(run, effects: list, axis: str, full: Recording, command_gain: float
     return list(zip(shares, positions))
 
 
-def _stable(recording: Recording, axis: str) -> bool:
-    """The loop held the reference (finite, within 2 mm)."""
+def _holds(recording: Recording, axis: str, within_m: float) -> bool:
+    """The loop kept the position error finite and within ``within_m`` (m) of the reference."""
     channel = recording.channel(f"{axis}/position_loop")
     error = channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"]
-    return bool(np.all(np.isfinite(error)) and np.max(np.abs(error)) < 2e-3)
+    return bool(np.all(np.isfinite(error)) and np.max(np.abs(error)) < within_m)
 
 
 class _Unstable(Exception):
     """A draw whose loop diverges with its effects, however much they are shrunk."""
-
-
-def _diverged(recording: Recording, axis: str) -> bool:
-    """The position error is not finite or beyond 1 m, far outside any travel here (the loop ran away)."""
-    channel = recording.channel(f"{axis}/position_loop")
-    error = channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"]
-    return not (np.all(np.isfinite(error)) and np.max(np.abs(error)) < 1.0)
 
 
 def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, period: float) -> tuple:
@@ -354,7 +347,7 @@ def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, p
     diverges (a delay of one sample can be too much for a loop of little phase margin)."""
     for _ in range(_HIDE_ATTEMPTS):
         full = run(effects)
-        if not _stable(full, axis):
+        if not _holds(full, axis, 2e-3):  # within 2 mm: the loop holds the reference
             effects = [_scaled(e, 0.5, period) for e in effects]
             continue
         contributions = _measure(run, effects, axis, full, command_gain)
@@ -363,7 +356,7 @@ def _conceal(run, effects: list, axis: str, noise: float, command_gain: float, p
             return effects, full, contributions
         effects = [_scaled(e, 0.5, period) if i in loud else e for i, e in enumerate(effects)]
     full = run(effects)
-    if _diverged(full, axis):
+    if not _holds(full, axis, 1.0):  # far outside any travel here: the loop ran away
         raise _Unstable
     return effects, full, _measure(run, effects, axis, full, command_gain)
 
@@ -387,8 +380,7 @@ def _draw_generic(spec: CaseSpec, rng) -> ConcealedCase:
                                                           experiment_settings=experiment_settings))
         nominal = run([])
         channel = nominal.channel(f"{axis_name}/position_loop")
-        error = channel[f"{axis_name}/ref"] - channel[f"{axis_name}/pos_true"]
-        if np.all(np.isfinite(error)) and np.max(np.abs(error)) < 2e-3:
+        if _holds(nominal, axis_name, 2e-3):
             break
     else:
         raise RuntimeError(f"case {spec.name}: no stable plant drawn")
