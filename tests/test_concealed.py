@@ -174,3 +174,32 @@ def test_a_draw_whose_loop_cannot_hold_its_effect_is_drawn_again():
     assert np.all(np.isfinite(channel[f"{case.axis}/force_cmd"]))
     assert np.max(np.abs(channel[f"{case.axis}/ref"] - channel[f"{case.axis}/pos_true"])) < 2e-3
     assert [effect.name for effect in case.truth] == ["command_delay"]
+
+
+def test_a_circle_holds_its_reference_once_started():
+    """A circle's reference starts at its radius, away from the table at rest: the error of the first samples
+    is the radius, and the loop is judged after its start-up (it held every such circle of seeds 0-7 that was
+    not bursting)."""
+    from workbench.concealed import _START_UP_S, _holds
+    from workbench.simulation import SimulationSettings, simulate
+
+    run = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=2.0, seed=1))
+    errors = {a: np.abs(run.channel(f"{a}/position_loop")[f"{a}/ref"] - run.channel(f"{a}/position_loop")[f"{a}/pos_true"])
+              for a in "xy"}
+    started = {a: max(errors[a][:5]) > 2e-3 for a in "xy"}
+    assert any(started.values())  # one axis starts a radius away
+    assert _START_UP_S < 2.0 and all(_holds(run, a, 2e-3) for a in "xy")
+
+
+def test_a_table_case_whose_nominal_loop_does_not_hold_is_drawn_again():
+    """Seed 3's case 035: its first experiment drawn, a circle under the adaptive controller, bursts on the
+    nominal table after 8 s (the guard's redesign leaves a loop that oscillates at the force limit, 25 N RMS),
+    so its --sim would not be a working run of the experiment. Another experiment is drawn; the case's --sim
+    holds the reference within 2 mm after the start-up."""
+    from workbench.concealed import _START_UP_S
+
+    case = build_case(case_specs(3)[35])
+    channel = case.sim_recording.channel(f"{case.axis}/position_loop")
+    started = np.asarray(channel.t_s) >= _START_UP_S
+    error = np.abs(channel[f"{case.axis}/ref"] - channel[f"{case.axis}/pos_true"])[started]
+    assert np.max(error) < 2e-3

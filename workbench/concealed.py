@@ -13,7 +13,10 @@ have no catalogue effect (some with the outside physics).
 
 ``mass_change`` and ``force_gain`` cannot be told from the nominal plant of a foreign axis, so they are
 run on this table (:func:`workbench.simulation.simulate`) and come with ``sim_recording``, the same run
-(same seed and experiment) without the effect, the ``--sim`` of the diagnosis. Every effect's share is
+(same seed and experiment) without the effect, the ``--sim`` of the diagnosis; the experiment is drawn again
+(up to ten times) until that nominal run holds its reference within 2 mm after the start-up (under the
+adaptive controller a circle can burst: the guard's redesign leaves a loop that oscillates at the force
+limit, and such a run is no working simulation of the experiment). Every effect's share is
 measured, not assumed: the RMS of the effect's own force along the run (in the units of the force
 command; :func:`_direct_forces`; a delay's along the run without noise) over the RMS force command. (The difference of the force command
 between runs with and without the effect is no measure: the quantised encoder makes the two runs' noise
@@ -49,6 +52,8 @@ _TARGET_SHARES = (0.04, 0.08, 0.15, 0.3)
 _MORE_SHARES = (0.1, 0.2)
 _HIDE_ATTEMPTS = 6
 _DRAWS = 3
+#: the loop's start-up, s: a circle's reference starts at its radius, so the error is judged after it
+_START_UP_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -331,10 +336,12 @@ def _measure(run, effects: list, axis: str, full: Recording, command_gain: float
 
 
 def _holds(recording: Recording, axis: str, within_m: float) -> bool:
-    """The loop kept the position error finite and within ``within_m`` (m) of the reference."""
+    """The loop kept the position error finite and, after its start-up (:data:`_START_UP_S`; a circle's
+    reference starts at its radius, away from the table at rest), within ``within_m`` (m) of the reference."""
     channel = recording.channel(f"{axis}/position_loop")
-    error = channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"]
-    return bool(np.all(np.isfinite(error)) and np.max(np.abs(error)) < within_m)
+    error = np.abs(channel[f"{axis}/ref"] - channel[f"{axis}/pos_true"])
+    started = np.asarray(channel.t_s) >= channel.t_s[0] + _START_UP_S
+    return bool(np.all(np.isfinite(error)) and np.max(error[started], initial=0.0) < within_m)
 
 
 class _Unstable(Exception):
@@ -423,22 +430,28 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     from workbench.simulation import SimulationSettings, simulate
 
     axis_name = spec.axis
-    experiment = str(rng.choice(("circle", "s-curve", "prbs")))
-    controller = str(rng.choice(("pid", "adaptive")))
-    duration = float(rng.choice((10.0, 12.0)))
-    noise = float(rng.uniform(0.3e-6, 1.0e-6))
-    experiment_settings = ExperimentSettings(
-        sine_amplitude_m=float(rng.uniform(5e-3, 15e-3)), sine_frequency_hz=float(rng.uniform(0.3, 0.8)),
-        s_curve_distance_m=float(rng.uniform(5e-3, 20e-3)), s_curve_move_s=float(rng.uniform(0.5, 0.9)),
-        s_curve_start_s=2.0, s_curve_startup_step=False, prbs_amplitude_m=float(rng.uniform(0.2e-3, 0.5e-3)))
     table = default_table()
     mass = table.axis(axis_name).moving_mass_kg
+    for _ in range(10):  # an experiment whose nominal loop holds the reference: the --sim is a working run
+        experiment = str(rng.choice(("circle", "s-curve", "prbs")))
+        controller = str(rng.choice(("pid", "adaptive")))
+        duration = float(rng.choice((10.0, 12.0)))
+        noise = float(rng.uniform(0.3e-6, 1.0e-6))
+        experiment_settings = ExperimentSettings(
+            sine_amplitude_m=float(rng.uniform(5e-3, 15e-3)), sine_frequency_hz=float(rng.uniform(0.3, 0.8)),
+            s_curve_distance_m=float(rng.uniform(5e-3, 20e-3)), s_curve_move_s=float(rng.uniform(0.5, 0.9)),
+            s_curve_start_s=2.0, s_curve_startup_step=False, prbs_amplitude_m=float(rng.uniform(0.2e-3, 0.5e-3)))
 
-    def run(effects, quantized=True, noisy=True, seed=spec.seed):
-        return simulate(SimulationSettings(experiment=experiment, controller=controller, duration_s=duration,
-                                           effects=tuple(effects), seed=seed, position_noise_m=noise if noisy else 0.0,
-                                           quantize=quantized, experiment_settings=experiment_settings))
-    nominal = run([])
+        def run(effects, quantized=True, noisy=True, seed=spec.seed, experiment=experiment, controller=controller,
+                duration=duration, noise=noise, experiment_settings=experiment_settings):
+            return simulate(SimulationSettings(experiment=experiment, controller=controller, duration_s=duration,
+                                               effects=tuple(effects), seed=seed, position_noise_m=noise if noisy else 0.0,
+                                               quantize=quantized, experiment_settings=experiment_settings))
+        nominal = run([])
+        if _holds(nominal, axis_name, 2e-3):
+            break
+    else:
+        raise RuntimeError(f"case {spec.name}: no experiment drawn whose nominal loop holds")
     channel = nominal.channel(f"{axis_name}/position_loop")
     force = _rms(channel[f"{axis_name}/force_cmd"])
     acceleration_force = mass * _rms(np.gradient(channel[f"{axis_name}/vel_true"], channel.t_s))
