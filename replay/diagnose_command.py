@@ -92,6 +92,8 @@ def _summary(report: dict) -> None:
     if "nominal_position_fit_pct" in closed:
         print(f"  closed-loop re-simulation, position fit on the held-out part: {closed['nominal_position_fit_pct']:.2f} % "
               f"(nominal) -> {closed['augmented_position_fit_pct']:.2f} % (augmented)")
+    if "warning" in report.get("comparison", {}):
+        print(f"  warning: {report['comparison']['warning']}")
     for effect in report["effects"]:
         values = ", ".join(f"{k}={v:.4g}" for k, v in effect["parameters"].items())
         print(f"  effect {effect['id']}: {values} ({effect['where']})")

@@ -103,6 +103,22 @@ def test_table_null_case_reports_nothing(circle_sim):
     report = diagnose(real, sim=circle_sim).report
     assert report["effects"] == []
     assert report["unexplained"] == []
+    assert "warning" not in report["comparison"]  # the same experiment
+
+
+def test_a_sim_of_another_run_is_said_to_be_one(circle_sim, capsys):
+    """A --sim whose position departs from the recording's by more than the recording's own spread (here another
+    experiment; in the blind suite a --sim whose adaptive loop burst, seed 6 case 030) is no simulation of the
+    recording's run: the report says so, and so does the command's summary."""
+    from replay.diagnose_command import _summary
+
+    real = simulate(SimulationSettings(experiment="square", controller="pid", position_noise_m=2e-7, seed=1))
+    report = diagnose(real, sim=circle_sim).report
+    comparison = report["comparison"]
+    assert comparison["position_difference_rms_m"] > float(np.std(real.signal("x/pos")))
+    assert "not a simulation of the same run" in comparison["warning"]
+    _summary(report)
+    assert "warning: the --sim's position departs" in capsys.readouterr().out
 
 
 def test_a_recording_identical_to_its_sim_reports_nothing():

@@ -1511,9 +1511,17 @@ def _compare(recording, sim, axis) -> dict:
     fa, xa = np.asarray(a[f"{axis}/force_cmd"], float)[inside], np.asarray(a[f"{axis}/pos"], float)[inside]
     fb = np.interp(t[inside], tb, np.asarray(b[f"{axis}/force_cmd"], float))
     xb = np.interp(t[inside], tb, np.asarray(b[f"{axis}/pos"], float))
-    return {"overlap_s": float(t[inside][-1] - t[inside][0]), "force_difference_rms_N": _rms(fa - fb),
-            "force_difference_mean_N": float(np.mean(fa - fb)), "position_difference_rms_m": _rms(xa - xb),
-            "position_difference_max_m": float(np.max(np.abs(xa - xb)))}
+    comparison = {"overlap_s": float(t[inside][-1] - t[inside][0]), "force_difference_rms_N": _rms(fa - fb),
+                  "force_difference_mean_N": float(np.mean(fa - fb)), "position_difference_rms_m": _rms(xa - xb),
+                  "position_difference_max_m": float(np.max(np.abs(xa - xb)))}
+    spread = float(np.std(xa))
+    if comparison["position_difference_rms_m"] > spread:
+        # a --sim whose loop burst, or another experiment: what the simulation shows is no model of this run
+        comparison["warning"] = (
+            f"the --sim's position departs from the recording's by {comparison['position_difference_rms_m']:.3g} m "
+            f"RMS, more than the recording's own spread ({spread:.3g} m): not a simulation of the same run (another "
+            "experiment, or a loop that burst), so what it shares with the recording is sized on a different run")
+    return comparison
 
 
 def _clean(value):
