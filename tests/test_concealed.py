@@ -184,10 +184,9 @@ def test_a_circle_holds_its_reference_once_started():
     from workbench.simulation import SimulationSettings, simulate
 
     run = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=2.0, seed=1))
-    errors = {a: np.abs(run.channel(f"{a}/position_loop")[f"{a}/ref"] - run.channel(f"{a}/position_loop")[f"{a}/pos_true"])
-              for a in "xy"}
-    started = {a: max(errors[a][:5]) > 2e-3 for a in "xy"}
-    assert any(started.values())  # one axis starts a radius away
+    loops = {a: run.channel(f"{a}/position_loop") for a in "xy"}
+    # one axis starts a radius away
+    assert any(np.max(np.abs(loop[f"{a}/ref"] - loop[f"{a}/pos_true"])[:5]) > 2e-3 for a, loop in loops.items())
     assert _START_UP_S < 2.0 and all(_holds(run, a, 2e-3) for a in "xy")
 
 

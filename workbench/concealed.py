@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.effects import FORCE_EFFECTS, Effect, force_along
+from workbench.effects import FORCE_EFFECTS, FORCE_SCALED_PARAMETERS, Effect, force_along
 from workbench.generic_axis import GenericAxis, GenericExperiment, GenericSettings, simulate_generic
 from workbench.recording import Channel, Recording
 
@@ -205,11 +205,8 @@ def _generic_experiment(rng) -> tuple:
     return experiment, settings, duration
 
 
-_FORCE_LIKE = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m")
-
-
 def _in_command_units(effect: Effect, command_gain: float) -> dict:
-    return {key: (value / command_gain if key in _FORCE_LIKE else value) for key, value in effect.parameters.items()}
+    return {key: (value / command_gain if key in FORCE_SCALED_PARAMETERS else value) for key, value in effect.parameters.items()}
 
 
 def _rms(values: np.ndarray) -> float:

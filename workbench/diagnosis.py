@@ -29,7 +29,7 @@ from scipy import optimize
 from scipy import signal as sp_signal
 from scipy import stats
 
-from workbench.effects import FORCE_EFFECTS, force_along
+from workbench.effects import FORCE_EFFECTS, FORCE_SCALED_PARAMETERS, force_along
 from workbench.errors import InputError
 
 __all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "KinematicData", "prepare"]
@@ -68,8 +68,6 @@ VALIDATION_BLOCKS = 5
 #: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
 CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
               "mass_change", "command_delay", "force_gain", "step_disturbance")
-#: the effects' parameters that scale with force (N, N/m, kg): in units of the command beside a force gain
-FORCE_LIKE = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg")
 
 
 # --- data ---------------------------------------------------------------------------------------------------
@@ -874,7 +872,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
                 local["by_id"] = context["by_id"] | {term.completes: c[:completed]}
             g = 1.0 / (1.0 + c[-1]) if gained else 1.0
             own = c[completed:c.size - gained]
-            return {k: float(v) * (g if k in FORCE_LIKE else 1.0) for k, v in term.parameters(own, local).items()}
+            return {k: float(v) * (g if k in FORCE_SCALED_PARAMETERS else 1.0) for k, v in term.parameters(own, local).items()}
         used = np.r_[whole, gain]
         values, errors = _delta(function, all_coefficients[used], covariance[np.ix_(used, used)])
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["EFFECT_PARAMETERS", "Effect", "parse_effect", "PlantModifiers", "plant_modifiers", "pack_force_effects", "effect_force",
-           "FORCE_EFFECTS", "force_along"]
+           "FORCE_EFFECTS", "FORCE_SCALED_PARAMETERS", "force_along"]
 
 #: effect id -> (required parameter names, optional parameter names)
 EFFECT_PARAMETERS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
@@ -26,6 +26,8 @@ EFFECT_PARAMETERS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "force_gain": (("gain",), ("saturation_N",)),
     "step_disturbance": (("F_N", "t_s"), ()),
 }
+#: the parameters that scale with force (N, N/m, kg): in units of a force command of gain g they are 1/g of these
+FORCE_SCALED_PARAMETERS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg")
 
 _FORCE_KINDS = {"coulomb_friction": 1, "stribeck_friction": 2, "force_ripple": 3, "load_force": 4,
                 "position_spring": 5, "step_disturbance": 6}
