@@ -1,5 +1,6 @@
 """``workbench diagnose``: EMPS against the published reference, this table against --sim, a hand-made foreign axis, bad input."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -712,3 +713,68 @@ def test_a_stribeck_hump_on_moves_is_named_by_its_robust_wald_statistic():
     assert set(effects) == {"stribeck_friction"}
     for name in ("Fc_N", "Fs_N"):
         assert effects["stribeck_friction"][name] == pytest.approx(truth.command_units[name], rel=0.1)
+
+
+def _noisy_cascade_triangle(**effects):
+    """A triangle under a stiff cascade loop (tests/cascade_axis.py, written apart from workbench's simulators)
+    at 2.5 kHz with a 0.65 µm noisy, 1 µm encoder: the command answers the noise, which at the default 50 Hz
+    cut-off made a Coulomb friction of 7 % out of the viscous one (near-collinear on constant-speed passes)."""
+    import cascade_axis
+
+    reference = cascade_axis.triangle(0.02, 2.9, 2500.0, 12.0)
+    return cascade_axis.record(reference, rate=2500.0, mass=10.0, viscous=7.0, gain=0.125, lag=0.8e-3,
+                               bandwidth_hz=10.0, resolution=1e-6, noise=0.65e-6, seed=1, **effects)
+
+
+def test_the_noise_a_stiff_loop_answers_is_filtered_out_before_it_reads_as_friction():
+    report = diagnose(_noisy_cascade_triangle()).report
+    assert report["effects"] == []
+    assert report["method"]["cutoff_hz"] < 40  # lowered from the decimated Nyquist frequency, 50 Hz
+    # the noise the command answers: 0.65 µm white at 2.5 kHz and the encoder's 1 µm steps (1/√12)
+    density = math.sqrt((0.65e-6**2 + 1e-12 / 12) / 1250)
+    assert report["method"]["answered_position_noise_m_per_sqrt_hz"] == pytest.approx(density, rel=0.1)
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(10.0 / 0.125, rel=0.02)
+    assert report["nominal"]["viscous_friction_N_s_per_m"] == pytest.approx(7.0 / 0.125, rel=0.05)
+
+
+@pytest.mark.parametrize("effect, name, key, truth", [
+    ({"load": 0.1}, "load_force", "F_N", -0.1 / 0.125),  # the command overcomes the load: −F
+    ({"coulomb": 0.05}, "coulomb_friction", "Fc_N", 0.05 / 0.125)])
+def test_an_effect_under_a_noisy_stiff_loop_is_found_alone_and_sized(effect, name, key, truth):
+    effects = {e["id"]: e["parameters"] for e in diagnose(_noisy_cascade_triangle(**effect)).report["effects"]}
+    assert set(effects) == {name}
+    assert effects[name][key] == pytest.approx(truth, rel=0.1)
+
+
+def test_noise_the_command_does_not_answer_leaves_the_cutoff():
+    t, x = _two_sines()
+    report = diagnose(_by_hand(x, 0.0)).report
+    assert report["method"]["cutoff_hz"] == 50.0
+    # 1 µm noise and 1 µm steps at 1 kHz: 4.6e-8 m/√Hz, which the command (a function of the true motion) ignores
+    assert report["method"]["answered_position_noise_m_per_sqrt_hz"] < 0.1 * math.sqrt((1e-12 + 1e-12 / 12) / 500)
+
+
+@pytest.mark.parametrize("rate", [1000.0, 8000.0])
+@pytest.mark.parametrize("effect, name, truth", [
+    ({}, None, {}),
+    ({"coulomb": 0.4}, "coulomb_friction", {"Fc_N": 0.2}),
+    ({"load": -0.5}, "load_force", {"F_N": 0.25}),
+    ({"spring": 40.0, "rest": 0.005}, "position_spring", {"k_N_per_m": 20.0, "x0_m": 0.005}),
+    ({"ripple": 0.3, "pitch": 3e-3, "phase": 1.0}, "force_ripple", {"amplitude_N": 0.15, "period_m": 3e-3}),
+    ({"step": 0.6, "step_time": 5.3}, "step_disturbance", {"F_N": -0.3, "t_s": 5.3})])
+def test_each_effect_under_an_independent_cascade_loop_is_found_alone_and_sized(rate, effect, name, truth):
+    """Point-to-point moves with rests under the cascade loop of tests/cascade_axis.py (a drive of gain 2: the
+    truth in units of the command is half the force), diagnosed without --sim: the effect alone, within the
+    issue's tolerances (magnitudes 10 %, a period 3 %, a rest position 10 % of the travel)."""
+    import cascade_axis
+
+    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, rate)
+    recording = cascade_axis.record(reference, rate=rate, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
+                                    bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, **effect)
+    report = diagnose(recording).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == ({name} if name else set())
+    for key, value in truth.items():
+        tolerance = {"period_m": 0.03 * value, "x0_m": 0.1 * np.ptp(reference), "t_s": 0.05}.get(key, 0.1 * abs(value))
+        assert effects[name][key] == pytest.approx(value, abs=tolerance)
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(3.0 / 2.0, rel=0.05)

@@ -44,8 +44,16 @@ COLLINEAR_SHARE = 0.99
 #: shortest recording, in samples of the decimated data, and in seconds
 MINIMUM_ROWS = 200
 MINIMUM_DURATION_S = 2.0
-#: decimated rate aimed at, Hz (the filter cutoff is the decimated Nyquist frequency)
+#: decimated rate aimed at, Hz (the filter cutoff is the decimated Nyquist frequency, or lower: below)
 TARGET_RATE_HZ = 100.0
+#: without --sim, the filter cutoff is lowered until the force of the position noise the loop answers, through the
+#: nominal model (its acceleration times the mass, ...), is at most this share of the RMS force command: answered
+#: with force, that noise is no independent error in the regressors but one correlated with the force, which
+#: biases the refitted coefficients and shows as spurious terms (a Coulomb friction out of the viscous one on a
+#: triangle)
+NOISE_FORCE_SHARE = 0.01
+#: the lowest filter cutoff the noise may call for, Hz
+MINIMUM_CUTOFF_HZ = 5.0
 #: samples trimmed at each end (filter transients), in s
 EDGE_S = 0.05
 MAX_TERMS = 8
@@ -81,7 +89,8 @@ class KinematicData:
     time; ``x`` m, ``v`` m/s, ``a`` m/s², ``jerk`` m/s³ from a zero-phase 4th-order Butterworth
     of the position at ``cutoff_hz`` and central differences; ``force`` the force command (same filter);
     ``other`` (N, 2) the other axis's velocity and acceleration, or None; ``period_s`` the original
-    sample period.
+    sample period; ``noise_psd`` the one-sided spectral density (m²/Hz, white) of the position noise that the
+    force command answers (:func:`_answered_noise_psd`).
     """
 
     t: np.ndarray
@@ -96,6 +105,7 @@ class KinematicData:
     period_s: float
     decimation: int
     start_s: float
+    noise_psd: float
 
 
 def _find_channel(recording, axis: str, what: str):
@@ -109,8 +119,9 @@ def _find_channel(recording, axis: str, what: str):
                      f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'})")
 
 
-def prepare(recording, axis: str = "x", *, what: str = "recording") -> KinematicData:
-    """Filter, differentiate and decimate ``axis`` of ``recording``; InputError says what the data lacks."""
+def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: float | None = None) -> KinematicData:
+    """Filter, differentiate and decimate ``axis`` of ``recording``, at the decimated Nyquist frequency or the
+    lower ``cutoff_hz`` (Hz); InputError says what the data lacks."""
     channel = _find_channel(recording, axis, what)
     t_ns = np.asarray(channel.t_ns)
     if t_ns.size < 20:
@@ -140,6 +151,8 @@ def prepare(recording, axis: str = "x", *, what: str = "recording") -> Kinematic
         raise InputError(f"{what}: {axis}/pos barely moves ({np.ptp(position):.3g} m over {duration:.3g} s); "
                          "nothing to learn from (the axis must move)")
     cutoff = rate / (2 * decimation) if decimation > 1 else 0.2 * rate
+    if cutoff_hz is not None:
+        cutoff = min(cutoff, cutoff_hz)
     b, a = sp_signal.butter(4, min(cutoff / (rate / 2), 0.99))
     others = []
     other_axis = {"x": "y", "y": "x"}.get(axis)
@@ -175,7 +188,47 @@ def prepare(recording, axis: str = "x", *, what: str = "recording") -> Kinematic
         raise InputError(f"{what}: the axis does not move; nothing to learn from")
     return KinematicData(t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
-                         period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9)
+                         period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9,
+                         noise_psd=_answered_noise_psd(position, force, rate))
+
+
+def _answered_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) -> float:
+    """One-sided spectral density (m²/Hz) of the position's white noise (sensor noise, quantisation) that the
+    force command answers: over the upper band (a quarter of the rate to 0.45 of it), where the motion adds
+    little, the median Welch density of the position's differences, undone by the difference's gain
+    |2 sin(π f / rate)|², times the median coherence of position and force there (about 1 where a loop computes
+    the command from the measured position, about 0 where the command does not see the sensor's noise), less
+    the coherence that K averaged segments show between independent signals (1/K)."""
+    steps, pushes = np.diff(position), np.diff(force)
+    segment = min(1024, steps.size)
+    f, pxx = sp_signal.welch(steps, fs=rate, nperseg=segment)
+    _, coherence = sp_signal.coherence(steps, pushes, fs=rate, nperseg=segment)
+    band = (f >= 0.25 * rate) & (f <= 0.45 * rate)
+    if not np.any(band):
+        return 0.0
+    segments = (steps.size - segment) // (segment // 2) + 1  # Welch's, half overlapping
+    answered = max(0.0, (segments * float(np.median(coherence[band])) - 1) / max(segments - 1, 1))
+    return float(np.median(pxx[band] / (2 * np.sin(np.pi * f[band] / rate)) ** 2) * answered)
+
+
+def _noise_cutoff(data: KinematicData) -> float:
+    """The filter cutoff (Hz, at most ``data``'s, at least :data:`MINIMUM_CUTOFF_HZ`) at which the position
+    noise the force answers, through the mass–viscous–lag model fitted on ``data``, is
+    :data:`NOISE_FORCE_SHARE` of the RMS force command: white noise of density ``data.noise_psd`` through the
+    model, the differences and the zero-phase Butterworth (power gain 1 / (1 + (f/fc)^8)^2)."""
+    (mass, viscous, lag), _ = _fit(np.column_stack([data.a, data.v, data.jerk]), data.force)
+    f = np.linspace(0.0, 0.5 / data.period_s, 4000)
+    omega = 2 * np.pi * f
+    gain = (mass * omega**2) ** 2 + (viscous * omega - lag * omega**3) ** 2
+    allowed = (NOISE_FORCE_SHARE * _rms(data.force)) ** 2
+
+    def noise_force(cutoff):  # its power, N²
+        return float(np.trapezoid(data.noise_psd * gain / (1 + (f / cutoff) ** 8) ** 2, f))
+    if data.cutoff_hz <= MINIMUM_CUTOFF_HZ or noise_force(data.cutoff_hz) <= allowed:
+        return data.cutoff_hz
+    if noise_force(MINIMUM_CUTOFF_HZ) >= allowed:
+        return MINIMUM_CUTOFF_HZ
+    return float(optimize.brentq(lambda c: math.log(noise_force(c) / allowed), MINIMUM_CUTOFF_HZ, data.cutoff_hz))
 
 
 # --- statistics ---------------------------------------------------------------------------------------------
@@ -699,7 +752,12 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
         raise InputError(f"--train-fraction must be in [0.1, 0.95], got {train_fraction!r}")
     real = prepare(recording, axis, what="recording")
-    held = prepare(validate, axis, what="--validate") if validate is not None else None
+    # refitted, the nominal coefficients take the bias of the noise the loop answers; against --sim they are the
+    # simulation's, whose run answers its own noise alike
+    cutoff = _noise_cutoff(real) if sim is None else real.cutoff_hz
+    if cutoff < real.cutoff_hz:
+        real = prepare(recording, axis, what="recording", cutoff_hz=cutoff)
+    held = prepare(validate, axis, what="--validate", cutoff_hz=cutoff) if validate is not None else None
     if held is not None:
         parts = [real, held]
         train = np.r_[np.ones(real.t.size, bool), np.zeros(held.t.size, bool)]
@@ -717,7 +775,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     paired = None
     if sim is not None:
         nominal_info = _simulation_nominal(sim, axis)
-        sim_data = prepare(sim, axis, what="--sim")
+        sim_data = prepare(sim, axis, what="--sim", cutoff_hz=cutoff)
         paired = _paired_residual(real, sim_data, nominal_info, train) if held is None else None
         if paired is None:
             parts.append(sim_data)
@@ -919,6 +977,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         "locate": locate,
         "shared_with_sim": [{"id": t.id, **{k: v for k, v in t.shape.items()}} for t in shared],
         "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
+                   "answered_position_noise_m_per_sqrt_hz": math.sqrt(real.noise_psd),
                    "times": "s since the recording's first sample (as the simulator counts them)",
                    "recording_start_s": real.start_s,
                    "filter": "4th-order Butterworth, zero-phase; central differences; FIR decimation",
