@@ -94,6 +94,11 @@ def _summary(report: dict) -> None:
               f"(nominal) -> {closed['augmented_position_fit_pct']:.2f} % (augmented)")
     if "warning" in report.get("comparison", {}):
         print(f"  warning: {report['comparison']['warning']}")
+    method = report["method"]
+    if method["cutoff_hz"] < method["nyquist_cutoff_hz"]:
+        print(f"  note: filter cut-off lowered from {method['nyquist_cutoff_hz']:.3g} to {method['cutoff_hz']:.3g} Hz: "
+              f"the force command answers position noise of {method['answered_position_noise_m_per_sqrt_hz']:.2g} "
+              "m/√Hz, which would bias the refitted model above it")
     for effect in report["effects"]:
         values = ", ".join(f"{k}={v:.4g}" for k, v in effect["parameters"].items())
         print(f"  effect {effect['id']}: {values} ({effect['where']})")

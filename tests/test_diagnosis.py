@@ -726,10 +726,14 @@ def _noisy_cascade_triangle(**effects):
                                bandwidth_hz=10.0, resolution=1e-6, noise=0.65e-6, seed=1, **effects)
 
 
-def test_the_noise_a_stiff_loop_answers_is_filtered_out_before_it_reads_as_friction():
+def test_the_noise_a_stiff_loop_answers_is_filtered_out_before_it_reads_as_friction(capsys):
+    from replay.diagnose_command import _summary
+
     report = diagnose(_noisy_cascade_triangle()).report
     assert report["effects"] == []
-    assert report["method"]["cutoff_hz"] < 40  # lowered from the decimated Nyquist frequency, 50 Hz
+    assert report["method"]["cutoff_hz"] < 40 and report["method"]["nyquist_cutoff_hz"] == 50.0
+    _summary(report)  # the command says so
+    assert "note: filter cut-off lowered from 50 to" in capsys.readouterr().out
     # the noise the command answers: 0.65 µm white at 2.5 kHz and the encoder's 1 µm steps (1/√12)
     density = math.sqrt((0.65e-6**2 + 1e-12 / 12) / 1250)
     assert report["method"]["answered_position_noise_m_per_sqrt_hz"] == pytest.approx(density, rel=0.1)
@@ -749,7 +753,7 @@ def test_an_effect_under_a_noisy_stiff_loop_is_found_alone_and_sized(effect, nam
 def test_noise_the_command_does_not_answer_leaves_the_cutoff():
     t, x = _two_sines()
     report = diagnose(_by_hand(x, 0.0)).report
-    assert report["method"]["cutoff_hz"] == 50.0
+    assert report["method"]["cutoff_hz"] == report["method"]["nyquist_cutoff_hz"] == 50.0
     # 1 µm noise and 1 µm steps at 1 kHz: 4.6e-8 m/√Hz, which the command (a function of the true motion) ignores
     assert report["method"]["answered_position_noise_m_per_sqrt_hz"] < 0.1 * math.sqrt((1e-12 + 1e-12 / 12) / 500)
 

@@ -752,6 +752,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
         raise InputError(f"--train-fraction must be in [0.1, 0.95], got {train_fraction!r}")
     real = prepare(recording, axis, what="recording")
+    nyquist_cutoff = real.cutoff_hz
     # refitted, the nominal coefficients take the bias of the noise the loop answers; against --sim they are the
     # simulation's, whose run answers its own noise alike
     cutoff = _noise_cutoff(real) if sim is None else real.cutoff_hz
@@ -977,6 +978,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         "locate": locate,
         "shared_with_sim": [{"id": t.id, **{k: v for k, v in t.shape.items()}} for t in shared],
         "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
+                   "nyquist_cutoff_hz": nyquist_cutoff,
                    "answered_position_noise_m_per_sqrt_hz": math.sqrt(real.noise_psd),
                    "times": "s since the recording's first sample (as the simulator counts them)",
                    "recording_start_s": real.start_s,
