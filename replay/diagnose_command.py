@@ -84,6 +84,8 @@ def _run(arguments) -> int:
 
 
 def _summary(report: dict) -> None:
+    from workbench.diagnosis import MAXIMUM_FILLED_RUN
+
     fit = report["fit"]
     print(f"axis {report['axis']}: relative force error on the held-out part "
           f"{100 * fit['nominal']['rel_force_error_test']:.2f} % (nominal) -> "
@@ -95,6 +97,10 @@ def _summary(report: dict) -> None:
     if "warning" in report.get("comparison", {}):
         print(f"  warning: {report['comparison']['warning']}")
     method = report["method"]
+    if method["filled_samples"]:
+        print(f"  note: {method['filled_samples']} samples lost in capture (holes in the time stamps) filled in by "
+              f"interpolation; {method['rows_left_out_near_holes']} rows near the holes of more than "
+              f"{MAXIMUM_FILLED_RUN} samples left out")
     if method["cutoff_hz"] < method["nyquist_cutoff_hz"]:
         print(f"  note: filter cut-off lowered from {method['nyquist_cutoff_hz']:.3g} to {method['cutoff_hz']:.3g} Hz: "
               f"the force command answers position noise of {method['answered_position_noise_m_per_sqrt_hz']:.2g} "

@@ -782,3 +782,49 @@ def test_each_effect_under_an_independent_cascade_loop_is_found_alone_and_sized(
         tolerance = {"period_m": 0.03 * value, "x0_m": 0.1 * np.ptp(reference), "t_s": 0.05}.get(key, 0.1 * abs(value))
         assert effects[name][key] == pytest.approx(value, abs=tolerance)
     assert report["nominal"]["moving_mass_kg"] == pytest.approx(3.0 / 2.0, rel=0.05)
+
+
+def _with_holes(recording, lost):
+    """``recording`` without the samples where ``lost`` (bool, one per sample) is set: packets lost in capture."""
+    channel = recording.channel("x/position_loop")
+    kept = ~lost
+    signals = {key: np.asarray(values)[kept] for key, values in channel.signals.items()}
+    return Recording({channel.name: Channel(channel.name, channel.t_ns[kept], signals, channel.units)})
+
+
+def test_samples_lost_in_capture_are_filled_and_long_holes_left_out(capsys):
+    """Holes in the stamps (1 % of the samples lost at random, and outages of 200 and 10 samples): read as if the
+    samples were evenly spaced, they made the refitted mass 35 % low and a false ripple of a null run. Filled in by
+    interpolation, with the rows near the long holes left out, the diagnosis is that of the whole recording."""
+    import cascade_axis
+
+    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
+    whole = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
+                                bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, coulomb=0.4)
+    lost = np.random.default_rng(0).random(reference.size) < 0.01
+    lost[3000:3200] = lost[7000:7010] = True
+    report = diagnose(_with_holes(whole, lost)).report
+    assert report["method"]["filled_samples"] == np.count_nonzero(lost)
+    assert report["method"]["rows_left_out_near_holes"] > 20  # about 0.2 s and the filter's reach, both holes
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.2, rel=0.1)
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(1.5, rel=0.02)
+    from replay.diagnose_command import _summary
+
+    _summary(report)  # the command says so
+    assert f"note: {np.count_nonzero(lost)} samples lost in capture" in capsys.readouterr().out
+
+
+def test_holes_that_leave_too_few_rows_are_refused():
+    import cascade_axis
+
+    reference = cascade_axis.moves([0.02, 0.0] * 3 + [0.02], 0.4, 0.3, 1000.0)  # 4.9 s
+    whole = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, seed=2)
+    lost = np.zeros(reference.size, bool)
+    lost[1900:4700] = True  # 2100 samples left, 210 rows; 190 once the rows near the hole are left out
+    with pytest.raises(InputError, match="rows are left once the holes in its time stamps are left out"):
+        diagnose(_with_holes(whole, lost))
+    lost[1500:4700] = True
+    with pytest.raises(InputError, match=r"1700 samples with holes in its time stamps\) is too short"):
+        diagnose(_with_holes(whole, lost))

@@ -56,6 +56,10 @@ NOISE_FORCE_SHARE = 0.01
 MINIMUM_CUTOFF_HZ = 5.0
 #: samples trimmed at each end (filter transients), in s
 EDGE_S = 0.05
+#: a hole in the time stamps (samples lost in capture) is filled by linear interpolation; where it fills more
+#: than this many samples, the rows within the filter's reach of it are left out (interpolated, a longer stretch
+#: is no measurement)
+MAXIMUM_FILLED_RUN = 2
 MAX_TERMS = 8
 #: the Stribeck velocity is searched up to this share of the median speed of motion
 STRIBECK_SPEED_SHARE = 0.25
@@ -106,6 +110,9 @@ class KinematicData:
     decimation: int
     start_s: float
     noise_psd: float
+    #: samples lost in capture and filled in by interpolation; rows left out near the longer holes
+    filled_samples: int = 0
+    rows_left_out: int = 0
 
 
 def _find_channel(recording, axis: str, what: str):
@@ -140,8 +147,9 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     decimation = max(1, int(rate // TARGET_RATE_HZ))
     rows = t_ns.size // decimation
     if duration < MINIMUM_DURATION_S or rows < MINIMUM_ROWS:
-        raise InputError(f"{what}: {duration:.3g} s ({t_ns.size} samples) is too short; the diagnosis needs at least "
-                         f"{MINIMUM_DURATION_S:g} s and {MINIMUM_ROWS} rows at about {TARGET_RATE_HZ:g} Hz")
+        holes = " with holes in its time stamps" if np.any(steps > 1.5 * np.median(steps)) else ""
+        raise InputError(f"{what}: {duration:.3g} s ({t_ns.size} samples{holes}) is too short; the diagnosis needs at "
+                         f"least {MINIMUM_DURATION_S:g} s and {MINIMUM_ROWS} rows at about {TARGET_RATE_HZ:g} Hz")
     if np.ptp(position) <= 0 or np.ptp(force) <= 0:
         lacking = "the position is constant" if np.ptp(position) <= 0 else "the force command is constant"
         raise InputError(f"{what}: {lacking}; nothing to learn from (the axis must move under a varying force)")
@@ -165,6 +173,7 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
                 if key in c.signals and np.array_equal(c.t_ns, t_ns):
                     others.append(np.asarray(c[key], dtype=float))
                     break
+    t_ns, (position, force, *others), filled = _on_uniform_grid(t_ns, [position, force] + others, period)
     stack = np.vstack([position, force] + others)
     filtered = sp_signal.filtfilt(b, a, stack, axis=1)
     xf = filtered[0]
@@ -182,14 +191,48 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     else:
         decimated, time = full[:-1], full[-1]
     edge = max(1, int(round(EDGE_S * rate / decimation)))
-    keep = slice(edge, decimated.shape[1] - edge)
+    keep = np.zeros(decimated.shape[1], bool)
+    keep[edge:decimated.shape[1] - edge] = True
+    near = _near_long_holes(time, filled, period, reach_s=2.0 / cutoff + decimation * period)
+    keep &= ~near
     d = decimated[:, keep]
+    if d.shape[1] < MINIMUM_ROWS:
+        raise InputError(f"{what}: {d.shape[1]} rows are left once the holes in its time stamps are left out; the "
+                         f"diagnosis needs at least {MINIMUM_ROWS} (lost samples: {int(np.count_nonzero(filled))})")
     if np.sqrt(np.mean(d[1] ** 2)) <= 0:
         raise InputError(f"{what}: the axis does not move; nothing to learn from")
     return KinematicData(t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
                          period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9,
-                         noise_psd=_answered_noise_psd(position, force, rate))
+                         noise_psd=_answered_noise_psd(position, force, rate),
+                         filled_samples=int(np.count_nonzero(filled)), rows_left_out=int(np.count_nonzero(near)))
+
+
+def _on_uniform_grid(t_ns: np.ndarray, series: list, period: float) -> tuple:
+    """``(grid t_ns, series on it, filled (N,) bool)``: where the stamps leave a hole (a step beyond 1.5
+    ``period`` s: samples lost in capture), the series (each like ``t_ns``) linearly interpolated onto the grid of
+    ``period`` from the first stamp; ``filled`` marks the grid samples farther than half a period from any stamp.
+    Without a hole, the stamps and series as they are (a jitter of the stamps is not resampled)."""
+    step = period * 1e9
+    if not np.any(np.diff(t_ns) > 1.5 * step):
+        return t_ns, series, np.zeros(t_ns.size, bool)
+    grid = t_ns[0] + np.round(np.arange(int(round((t_ns[-1] - t_ns[0]) / step)) + 1) * step).astype(np.int64)
+    after = np.clip(np.searchsorted(t_ns, grid), 1, t_ns.size - 1)
+    nearest = np.minimum(np.abs(grid - t_ns[after - 1]), np.abs(t_ns[after] - grid))
+    return grid, [np.interp(grid, t_ns, values) for values in series], nearest > 0.5 * step
+
+
+def _near_long_holes(time: np.ndarray, filled: np.ndarray, period: float, reach_s: float) -> np.ndarray:
+    """(rows,) the rows at ``time`` (s since the first grid sample) within ``reach_s`` of a run of more than
+    :data:`MAXIMUM_FILLED_RUN` ``filled`` grid samples (of ``period`` s)."""
+    near = np.zeros(time.size, bool)
+    if not np.any(filled):
+        return near
+    edges = np.diff(np.r_[0, filled.astype(int), 0])
+    for start, stop in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        if stop - start > MAXIMUM_FILLED_RUN:
+            near |= (time > start * period - reach_s) & (time < (stop - 1) * period + reach_s)
+    return near
 
 
 def _answered_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) -> float:
@@ -979,6 +1022,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         "shared_with_sim": [{"id": t.id, **{k: v for k, v in t.shape.items()}} for t in shared],
         "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
                    "nyquist_cutoff_hz": nyquist_cutoff,
+                   "filled_samples": real.filled_samples, "rows_left_out_near_holes": real.rows_left_out,
                    "answered_position_noise_m_per_sqrt_hz": math.sqrt(real.noise_psd),
                    "times": "s since the recording's first sample (as the simulator counts them)",
                    "recording_start_s": real.start_s,
