@@ -828,3 +828,23 @@ def test_holes_that_leave_too_few_rows_are_refused():
     lost[1500:4700] = True
     with pytest.raises(InputError, match=r"1700 samples with holes in its time stamps\) is too short"):
         diagnose(_with_holes(whole, lost))
+
+
+def test_a_command_that_pushes_against_the_positions_direction_is_diagnosed_reversed():
+    """A drive whose positive command pushes towards negative positions (an encoder that counts the other way):
+    the refitted mass came out −1.5 kg, the Coulomb friction's column had to be negative to fit, and it was refused
+    as unphysical (a false ripple was found in its stead). Reversed, the diagnosis is that of the same axis with
+    the encoder the right way round."""
+    import cascade_axis
+
+    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
+    axis = dict(rate=1000.0, mass=3.0, viscous=20.0, lag=0.3e-3, bandwidth_hz=15.0, resolution=0.5e-6,
+                noise=0.3e-6, seed=2, coulomb=0.4)
+    reversed_ = diagnose(cascade_axis.record(reference, gain=-2.0, **axis))
+    upright = diagnose(cascade_axis.record(reference, gain=2.0, **axis)).report
+    report = reversed_.report
+    assert report["nominal"]["command_direction"] == -1.0 and upright["nominal"]["command_direction"] == 1.0
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(upright["nominal"]["moving_mass_kg"], rel=1e-6)
+    assert [e["id"] for e in report["effects"]] == ["coulomb_friction"]
+    assert report["effects"][0]["parameters"]["Fc_N"] == pytest.approx(0.2, rel=0.1)
+    assert "units of the reversed command" in reversed_.model_toml()

@@ -254,12 +254,19 @@ def _answered_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) ->
     return float(np.median(pxx[band] / (2 * np.sin(np.pi * f[band] / rate)) ** 2) * answered)
 
 
+def _mass_viscous_lag(data: KinematicData) -> np.ndarray:
+    """(3,) the force command's least-squares mass (kg), viscous friction (N·s/m) and lag coefficient (N·s³/m) on
+    ``data``, in the units of the command."""
+    coefficients, _ = _fit(np.column_stack([data.a, data.v, data.jerk]), data.force)
+    return coefficients
+
+
 def _noise_cutoff(data: KinematicData) -> float:
     """The filter cutoff (Hz, at most ``data``'s, at least :data:`MINIMUM_CUTOFF_HZ`) at which the position
     noise the force answers, through the mass–viscous–lag model fitted on ``data``, is
     :data:`NOISE_FORCE_SHARE` of the RMS force command: white noise of density ``data.noise_psd`` through the
     model, the differences and the zero-phase Butterworth (power gain 1 / (1 + (f/fc)^8)^2)."""
-    (mass, viscous, lag), _ = _fit(np.column_stack([data.a, data.v, data.jerk]), data.force)
+    mass, viscous, lag = _mass_viscous_lag(data)
     f = np.linspace(0.0, 0.5 / data.period_s, 4000)
     omega = 2 * np.pi * f
     gain = (mass * omega**2) ** 2 + (viscous * omega - lag * omega**3) ** 2
@@ -802,6 +809,13 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     if cutoff < real.cutoff_hz:
         real = prepare(recording, axis, what="recording", cutoff_hz=cutoff)
     held = prepare(validate, axis, what="--validate", cutoff_hz=cutoff) if validate is not None else None
+    # a command that pushes against the position's direction (an encoder counting the other way) refits a negative
+    # mass and a negative viscous friction, and every friction and spring with the wrong sign: it is diagnosed
+    # reversed (its units are −command); a negative mass alone is a spring on a sine (_spring_or_mass)
+    direction = -1.0 if sim is None and np.all(_mass_viscous_lag(real)[:2] < 0) else 1.0
+    if direction < 0:
+        real = dataclasses.replace(real, force=-real.force)
+        held = dataclasses.replace(held, force=-held.force) if held is not None else None
     if held is not None:
         parts = [real, held]
         train = np.r_[np.ones(real.t.size, bool), np.zeros(held.t.size, bool)]
@@ -952,6 +966,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     base_cov = covariance[:base.shape[1], :base.shape[1]]
     nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
                                                    paired is not None)
+    nominal_report["command_direction"] = direction
+    if direction < 0:
+        nominal_report["source"] += "; the command reversed (−force_cmd): it pushes against the position's direction"
     if nominal_info is None:
         context["mass"] = float(nominal_coefficients[0])
         ambiguous += _lag_or_delay(nominal_report, real.period_s)
@@ -1038,12 +1055,15 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     residuals = {}  # on each recording's own clock, to sit beside its signals
     for label, prediction in (("nominal", nominal_prediction), ("augmented", augmented_prediction)):
         own = real_rows & ~test if held is not None else real_rows
-        residuals[label] = (rows.t[own] + real.start_s, (rows.force - prediction)[own])
+        residuals[label] = (rows.t[own] + real.start_s, direction * (rows.force - prediction)[own])
         if held is not None:
-            residuals[f"{label}_validate"] = (rows.t[test] + held.start_s, (rows.force - prediction)[test])
+            residuals[f"{label}_validate"] = (rows.t[test] + held.start_s, direction * (rows.force - prediction)[test])
     notes = ()
     if nominal_info is None:
         notes = ("mass and viscous friction refitted in the units of the force command (a command gain is folded in)",)
+    if direction < 0:
+        notes += ("the force command pushes against the position's direction: this model is in units of the "
+                  "reversed command (−force_cmd)",)
     foreign = nominal_info is None and "table" not in recording.metadata
     return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
                      generic_rate_hz=1.0 / real.period_s if foreign else None,
