@@ -848,3 +848,27 @@ def test_a_command_that_pushes_against_the_positions_direction_is_diagnosed_reve
     assert [e["id"] for e in report["effects"]] == ["coulomb_friction"]
     assert report["effects"][0]["parameters"]["Fc_N"] == pytest.approx(0.2, rel=0.1)
     assert "units of the reversed command" in reversed_.model_toml()
+
+
+def test_position_and_command_on_two_topics_are_joined_on_the_positions_stamps():
+    """A recording from another tool: the encoder's position and the drive's command on two channels with stamps
+    of their own (the command's 0.4 ms later and at half the rate). The command is interpolated onto the
+    position's stamps, and the diagnosis is that of the one-channel recording."""
+    import cascade_axis
+
+    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
+    whole = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
+                                bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, coulomb=0.4)
+    channel = whole.channel("x/position_loop")
+    encoder = Channel("encoder", channel.t_ns, {"x/pos": channel["x/pos"]}, {"x/pos": "m"})
+    command = Channel("drive", channel.t_ns[::2] + 400_000, {"x/force_cmd": channel["x/force_cmd"][::2]},
+                      {"x/force_cmd": "N"})
+    report = diagnose(Recording({"encoder": encoder, "drive": command})).report
+    assert report["method"]["channel"] == "encoder+drive"
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.2, rel=0.1)
+    assert report["nominal"]["moving_mass_kg"] == pytest.approx(1.5, rel=0.05)
+    apart = Channel("drive", channel.t_ns + 10**11, {"x/force_cmd": channel["x/force_cmd"]}, {"x/force_cmd": "N"})
+    with pytest.raises(InputError, match="share 0 instants"):
+        diagnose(Recording({"encoder": encoder, "drive": apart}))

@@ -31,6 +31,7 @@ from scipy import stats
 
 from workbench.effects import FORCE_EFFECTS, FORCE_SCALED_PARAMETERS, force_along
 from workbench.errors import InputError
+from workbench.recording import Channel
 
 __all__ = ["Diagnosis", "diagnose", "MINIMUM_FORCE_SHARE", "CANDIDATES", "KinematicData", "prepare"]
 
@@ -113,16 +114,33 @@ class KinematicData:
     #: samples lost in capture and filled in by interpolation; rows left out near the longer holes
     filled_samples: int = 0
     rows_left_out: int = 0
+    #: the channel the signals were read from (two joined: ``position channel+force channel``)
+    channel: str = ""
 
 
 def _find_channel(recording, axis: str, what: str):
+    """The channel with ``axis``/pos and ``axis``/force_cmd. Where they are on two channels (two topics, each on
+    its own stamps), the position's channel over the span both cover, with the force command linearly
+    interpolated onto its stamps (named ``position channel+force channel``)."""
     pos, force = f"{axis}/pos", f"{axis}/force_cmd"
     for channel in recording.channels.values():
         if pos in channel.signals and force in channel.signals:
             return channel
+    with_pos = [c for c in recording.channels.values() if pos in c.signals and c.t_ns.size > 1]
+    with_force = [c for c in recording.channels.values() if force in c.signals and c.t_ns.size > 1]
+    if with_pos and with_force:
+        position, command = with_pos[0], with_force[0]
+        inside = (position.t_ns >= command.t_ns[0]) & (position.t_ns <= command.t_ns[-1])
+        if np.count_nonzero(inside) < 20:
+            raise InputError(f"{what}: {pos} (channel {position.name}) and {force} (channel {command.name}) share "
+                             f"{np.count_nonzero(inside)} instants; the diagnosis needs them over the same run")
+        signals = {key: np.asarray(values)[inside] for key, values in position.signals.items()}
+        signals[force] = np.interp(position.t_ns[inside], command.t_ns, np.asarray(command[force], dtype=float))
+        return Channel(f"{position.name}+{command.name}", position.t_ns[inside], signals,
+                       {**{key: position.units[key] for key in position.signals}, force: command.units[force]})
     present = sorted({k for c in recording.channels.values() for k in c.signals if k.startswith(f"{axis}/")})
-    missing = [k for k in (pos, force) if k not in present] or ["both on one channel"]
-    raise InputError(f"{what}: the diagnosis needs {pos} and {force} on one channel at a known rate; missing "
+    missing = [k for k in (pos, force) if k not in present] or ["samples (a channel of one sample)"]
+    raise InputError(f"{what}: the diagnosis needs {pos} and {force} at a known rate; missing "
                      f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'})")
 
 
@@ -205,7 +223,8 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
                          period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9,
                          noise_psd=_answered_noise_psd(position, force, rate),
-                         filled_samples=int(np.count_nonzero(filled)), rows_left_out=int(np.count_nonzero(near)))
+                         filled_samples=int(np.count_nonzero(filled)), rows_left_out=int(np.count_nonzero(near)),
+                         channel=channel.name)
 
 
 def _on_uniform_grid(t_ns: np.ndarray, series: list, period: float) -> tuple:
@@ -787,7 +806,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     Parameters
     ----------
     recording : the real (or foreign) :class:`~workbench.recording.Recording`, with ``axis/pos`` and
-        ``axis/force_cmd`` on one channel.
+        ``axis/force_cmd`` (on one channel, or on two over the same run: see :func:`_find_channel`).
     sim : a simulation of the same experiment (its metadata gives the nominal model), or None to refit
         mass and viscous friction in the units of the force command.
     train_fraction : leading fraction of ``recording`` that terms are fitted on; the rest is held out.
@@ -1040,6 +1059,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         "method": {"rate_hz": real.rate_hz, "cutoff_hz": real.cutoff_hz, "decimation": real.decimation,
                    "nyquist_cutoff_hz": nyquist_cutoff,
                    "filled_samples": real.filled_samples, "rows_left_out_near_holes": real.rows_left_out,
+                   "channel": real.channel,
                    "answered_position_noise_m_per_sqrt_hz": math.sqrt(real.noise_psd),
                    "times": "s since the recording's first sample (as the simulator counts them)",
                    "recording_start_s": real.start_s,
