@@ -758,6 +758,20 @@ def test_noise_the_command_does_not_answer_leaves_the_cutoff():
     assert report["method"]["answered_position_noise_m_per_sqrt_hz"] < 0.1 * math.sqrt((1e-12 + 1e-12 / 12) / 500)
 
 
+#: point-to-point moves with rests (11.2 s), the reference of the cascade axis's tests
+_MOVES = ([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3)
+
+
+def _cascade_moves(rate=1000.0, gain=2.0, **effects):
+    """``(recording, reference)``: the moves of :data:`_MOVES` under the cascade loop of tests/cascade_axis.py, a
+    3 kg axis whose drive gives ``gain`` N per unit of command, with ``effects`` (cascade_axis.record's)."""
+    import cascade_axis
+
+    reference = cascade_axis.moves(*_MOVES, rate)
+    return cascade_axis.record(reference, rate=rate, mass=3.0, viscous=20.0, gain=gain, lag=0.3e-3, bandwidth_hz=15.0,
+                               resolution=0.5e-6, noise=0.3e-6, seed=2, **effects), reference
+
+
 @pytest.mark.parametrize("rate", [1000.0, 8000.0])
 @pytest.mark.parametrize("effect, name, truth", [
     ({}, None, {}),
@@ -770,11 +784,7 @@ def test_each_effect_under_an_independent_cascade_loop_is_found_alone_and_sized(
     """Point-to-point moves with rests under the cascade loop of tests/cascade_axis.py (a drive of gain 2: the
     truth in units of the command is half the force), diagnosed without --sim: the effect alone, within the
     issue's tolerances (magnitudes 10 %, a period 3 %, a rest position 10 % of the travel)."""
-    import cascade_axis
-
-    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, rate)
-    recording = cascade_axis.record(reference, rate=rate, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
-                                    bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, **effect)
+    recording, reference = _cascade_moves(rate, **effect)
     report = diagnose(recording).report
     effects = {e["id"]: e["parameters"] for e in report["effects"]}
     assert set(effects) == ({name} if name else set())
@@ -796,11 +806,7 @@ def test_samples_lost_in_capture_are_filled_and_long_holes_left_out(capsys):
     """Holes in the stamps (1 % of the samples lost at random, and outages of 200 and 10 samples): read as if the
     samples were evenly spaced, they made the refitted mass 35 % low and a false ripple of a null run. Filled in by
     interpolation, with the rows near the long holes left out, the diagnosis is that of the whole recording."""
-    import cascade_axis
-
-    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
-    whole = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
-                                bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, coulomb=0.4)
+    whole, reference = _cascade_moves(coulomb=0.4)
     lost = np.random.default_rng(0).random(reference.size) < 0.01
     lost[3000:3200] = lost[7000:7010] = True
     report = diagnose(_with_holes(whole, lost)).report
@@ -835,13 +841,8 @@ def test_a_command_that_pushes_against_the_positions_direction_is_diagnosed_reve
     the refitted mass came out −1.5 kg, the Coulomb friction's column had to be negative to fit, and it was refused
     as unphysical (a false ripple was found in its stead). Reversed, the diagnosis is that of the same axis with
     the encoder the right way round."""
-    import cascade_axis
-
-    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
-    axis = dict(rate=1000.0, mass=3.0, viscous=20.0, lag=0.3e-3, bandwidth_hz=15.0, resolution=0.5e-6,
-                noise=0.3e-6, seed=2, coulomb=0.4)
-    reversed_ = diagnose(cascade_axis.record(reference, gain=-2.0, **axis))
-    upright = diagnose(cascade_axis.record(reference, gain=2.0, **axis)).report
+    reversed_ = diagnose(_cascade_moves(gain=-2.0, coulomb=0.4)[0])
+    upright = diagnose(_cascade_moves(gain=2.0, coulomb=0.4)[0]).report
     report = reversed_.report
     assert report["nominal"]["command_direction"] == -1.0 and upright["nominal"]["command_direction"] == 1.0
     assert report["nominal"]["moving_mass_kg"] == pytest.approx(upright["nominal"]["moving_mass_kg"], rel=1e-6)
@@ -854,11 +855,7 @@ def test_position_and_command_on_two_topics_are_joined_on_the_positions_stamps()
     """A recording from another tool: the encoder's position and the drive's command on two channels with stamps
     of their own (the command's 0.4 ms later and at half the rate). The command is interpolated onto the
     position's stamps, and the diagnosis is that of the one-channel recording."""
-    import cascade_axis
-
-    reference = cascade_axis.moves([0.02, -0.01, 0.025, 0.0, 0.03, -0.015, 0.01, 0.0] * 2, 0.4, 0.3, 1000.0)
-    whole = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
-                                bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, coulomb=0.4)
+    whole, _ = _cascade_moves(coulomb=0.4)
     channel = whole.channel("x/position_loop")
     encoder = Channel("encoder", channel.t_ns, {"x/pos": channel["x/pos"]}, {"x/pos": "m"})
     command = Channel("drive", channel.t_ns[::2] + 400_000, {"x/force_cmd": channel["x/force_cmd"][::2]},
