@@ -794,6 +794,24 @@ def test_each_effect_under_an_independent_cascade_loop_is_found_alone_and_sized(
     assert report["nominal"]["moving_mass_kg"] == pytest.approx(3.0 / 2.0, rel=0.05)
 
 
+def test_a_step_chosen_before_a_spring_is_placed_again_beside_it():
+    """A spring and a step of about the same share (15 % of the force) on moves under the cascade loop of
+    tests/cascade_axis.py: the step, chosen first, had been placed on the spring's force (at 6.44 s, its size
+    44 % low, the spring's rest position 2.8 mm off); placed again beside the spring, both within the issue's
+    tolerances."""
+    import cascade_axis
+
+    reference = cascade_axis.moves(np.random.default_rng(5).uniform(-0.03, 0.03, 16), 0.5, 0.3, 1000.0)
+    recording = cascade_axis.record(reference, rate=1000.0, mass=2.0, viscous=15.0, gain=1.5, lag=0.3e-3,
+                                    bandwidth_hz=10.0, spring=7.5, rest=0.005, step=0.11, step_time=7.0)
+    effects = {e["id"]: e["parameters"] for e in diagnose(recording).report["effects"]}
+    assert set(effects) == {"position_spring", "step_disturbance"}
+    assert effects["step_disturbance"]["t_s"] == pytest.approx(7.0, abs=0.05)
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(-0.11 / 1.5, rel=0.1)
+    assert effects["position_spring"]["k_N_per_m"] == pytest.approx(7.5 / 1.5, rel=0.1)
+    assert effects["position_spring"]["x0_m"] == pytest.approx(0.005, abs=0.1 * np.ptp(reference))
+
+
 def _with_holes(recording, lost):
     """``recording`` without the samples where ``lost`` (bool, one per sample) is set: packets lost in capture."""
     channel = recording.channel("x/position_loop")

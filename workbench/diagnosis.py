@@ -1189,6 +1189,12 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
                             only=only, step_rows=step_rows, dropped=dropped)
         side_band = None
         for index, term in enumerate(accepted):  # a ripple's period refined again beside the terms chosen after it
+            if term.id == "step_disturbance":
+                # its time placed again beside them: chosen before a spring or a load, it was placed on their force
+                others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
+                coefficients, _ = _fit(others[train], target[train])
+                on = real.astype(float) if step_rows is None else real * step_rows
+                accepted[index] = _step_candidate(rows, target - others @ coefficients, train & real, on) or term
             if term.id == "force_ripple":
                 others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
                 avoid = tuple(t.shape["period_m"] for j, t in enumerate(accepted) if j != index and t.id == "force_ripple")
