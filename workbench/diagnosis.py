@@ -64,6 +64,13 @@ MAXIMUM_FILLED_RUN = 2
 MAX_TERMS = 8
 #: the Stribeck velocity is searched up to this share of the median speed of motion
 STRIBECK_SPEED_SHARE = 0.25
+#: a Stribeck velocity is searched only where the hump, seen as the force is, keeps this share of its RMS away from
+#: rests (shorter, the filter leaves a rounded trace whose size is no measure of the hump's)
+HUMP_SEEN_SHARE = 0.5
+#: a Stribeck hump fitted apart on the rows slowing towards rest and on those speeding up from it: both above zero,
+#: the smaller at least this share of the larger (the filter's rounding and the stick at a reversal part them by
+#: tens of percent; a Coulomb friction's breakaway after a stick leaves a hump on the second half only)
+HALVES_AGREE = 0.5
 #: a narrow spectral peak of the final residual is reported from this frequency up (slower: the motion's own period)
 MINIMUM_PEAK_HZ = 2.0
 MAX_RIPPLES = 4
@@ -87,6 +94,32 @@ CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_for
 
 
 @dataclass(frozen=True)
+class _FullRate:
+    """A recording's velocity at its original rate and how its rows were made from it: what a function of the
+    velocity needs to be seen as the filtered force command sees it (a friction's step at a reversal is a step
+    in time, which the force's filter rounds)."""
+
+    #: (samples,) m/s, of the position filtered at the rows' cut-off
+    v: np.ndarray
+    #: m/s, the half-width of the sign's linear zone: twice the RMS velocity noise (a sign of the velocity
+    #: below it is the noise's; 0.5 % of the 99th-percentile speed, as at the rows, made a hand-made Coulomb
+    #: friction's sign(v) a hump)
+    floor: float
+    b: np.ndarray
+    a: np.ndarray
+    decimation: int
+    #: (decimated samples,) the decimated samples kept as rows
+    keep: np.ndarray
+
+    def as_the_force(self, values: np.ndarray) -> np.ndarray:
+        """(rows,) ``values`` (one per original sample) filtered, decimated and cut as the force command is."""
+        out = sp_signal.filtfilt(self.b, self.a, values)
+        if self.decimation > 1:
+            out = sp_signal.decimate(out, self.decimation, ftype="fir", zero_phase=True)
+        return out[: self.keep.size][self.keep]
+
+
+@dataclass(frozen=True)
 class KinematicData:
     """One axis, filtered and decimated: rows at ``rate_hz``.
 
@@ -95,7 +128,7 @@ class KinematicData:
     of the position at ``cutoff_hz`` and central differences; ``force`` the force command (same filter);
     ``other`` (N, 2) the other axis's velocity and acceleration, or None; ``period_s`` the original
     sample period; ``noise_psd`` the one-sided spectral density (m²/Hz, white) of the position noise that the
-    force command answers (:func:`_answered_noise_psd`).
+    force command answers (:func:`_position_noise_psd`).
     """
 
     t: np.ndarray
@@ -116,6 +149,7 @@ class KinematicData:
     rows_left_out: int = 0
     #: the channel the signals were read from (two joined: ``position channel+force channel``)
     channel: str = ""
+    full_rate: _FullRate | None = field(default=None, repr=False, compare=False)
 
 
 def _find_channel(recording, axis: str, what: str):
@@ -219,10 +253,12 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
                          f"diagnosis needs at least {MINIMUM_ROWS} (lost samples: {int(np.count_nonzero(filled))})")
     if np.sqrt(np.mean(d[1] ** 2)) <= 0:
         raise InputError(f"{what}: the axis does not move; nothing to learn from")
-    return KinematicData(t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
+    noise_psd, answered_psd = _position_noise_psd(position, force, rate)
+    full_rate = _FullRate(v, 2 * _velocity_noise(noise_psd, cutoff, rate), b, a, decimation, keep)
+    return KinematicData(full_rate=full_rate, t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
                          period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9,
-                         noise_psd=_answered_noise_psd(position, force, rate),
+                         noise_psd=answered_psd,
                          filled_samples=int(np.count_nonzero(filled)), rows_left_out=int(np.count_nonzero(near)),
                          channel=channel.name)
 
@@ -254,23 +290,32 @@ def _near_long_holes(time: np.ndarray, filled: np.ndarray, period: float, reach_
     return near
 
 
-def _answered_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) -> float:
-    """One-sided spectral density (m²/Hz) of the position's white noise (sensor noise, quantisation) that the
-    force command answers: over the upper band (a quarter of the rate to 0.45 of it), where the motion adds
-    little, the median Welch density of the position's differences, undone by the difference's gain
-    |2 sin(π f / rate)|², times the median coherence of position and force there (about 1 where a loop computes
-    the command from the measured position, about 0 where the command does not see the sensor's noise), less
-    the coherence that K averaged segments show between independent signals (1/K)."""
+def _position_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) -> tuple:
+    """``(whole, answered)`` one-sided spectral densities (m²/Hz) of the position's white noise (sensor noise,
+    quantisation), all of it and the part the force command answers: over the upper band (a quarter of the rate
+    to 0.45 of it), where the motion adds little, the median Welch density of the position's differences, undone
+    by the difference's gain |2 sin(π f / rate)|²; answered, times the median coherence of position and force
+    there (about 1 where a loop computes the command from the measured position, about 0 where the command does
+    not see the sensor's noise), less the coherence that K averaged segments show between independent signals
+    (1/K)."""
     steps, pushes = np.diff(position), np.diff(force)
     segment = min(1024, steps.size)
     f, pxx = sp_signal.welch(steps, fs=rate, nperseg=segment)
     _, coherence = sp_signal.coherence(steps, pushes, fs=rate, nperseg=segment)
     band = (f >= 0.25 * rate) & (f <= 0.45 * rate)
     if not np.any(band):
-        return 0.0
+        return 0.0, 0.0
     segments = (steps.size - segment) // (segment // 2) + 1  # Welch's, half overlapping
     answered = max(0.0, (segments * float(np.median(coherence[band])) - 1) / max(segments - 1, 1))
-    return float(np.median(pxx[band] / (2 * np.sin(np.pi * f[band] / rate)) ** 2) * answered)
+    whole = float(np.median(pxx[band] / (2 * np.sin(np.pi * f[band] / rate)) ** 2))
+    return whole, whole * answered
+
+
+def _velocity_noise(psd: float, cutoff_hz: float, rate: float) -> float:
+    """RMS (m/s) of white position noise of one-sided density ``psd`` (m²/Hz) in the velocity of the position
+    filtered at ``cutoff_hz`` (the zero-phase Butterworth's power gain 1 / (1 + (f/fc)^8)^2)."""
+    f = np.linspace(0.0, 0.5 * rate, 4000)
+    return math.sqrt(float(np.trapezoid(psd * (2 * np.pi * f) ** 2 / (1 + (f / cutoff_hz) ** 8) ** 2, f)))
 
 
 def _mass_viscous_lag(data: KinematicData) -> np.ndarray:
@@ -415,6 +460,14 @@ class _Rows:
     force_nominal: np.ndarray | None = None
     #: with --sim, the simulation model's moving mass (kg): the unit of a mass change's coefficient, which must stay > −1
     nominal_mass_kg: float | None = None
+    #: the rows within the filter's reach of a rest (:func:`_near_rest`)
+    near_rest: np.ndarray | None = None
+    #: the Coulomb friction's column: sign(v) at the original rate seen as the force is, but sign(v) of the rows
+    #: near a rest (there the static friction holds whatever the drive leaves)
+    coulomb_sign: np.ndarray | None = None
+    #: the parts' :class:`_FullRate`, for the Stribeck hump seen as the force is (:func:`_hump`, by vs in ``humps``)
+    full_rates: tuple = ()
+    humps: dict = field(default_factory=dict, repr=False, compare=False)
 
 
 def _rows(parts: list, cutoff_hz: float) -> _Rows:
@@ -422,7 +475,32 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     v = cat("v")
     floor = 0.005 * float(np.percentile(np.abs(v), 99))
     held = np.concatenate([_held_direction(p.v, floor) for p in parts])
-    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held)
+    near = np.concatenate([_near_rest(p.v, floor, p.rate_hz, cutoff_hz) for p in parts])
+    seen = np.concatenate([p.full_rate.as_the_force(_sign(p.full_rate.v, p.full_rate.floor)) for p in parts])
+    return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held, near_rest=near,
+                 coulomb_sign=np.where(near, _sign(v, floor), seen), full_rates=tuple(p.full_rate for p in parts))
+
+
+def _near_rest(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) -> np.ndarray:
+    """(N,) the rows (at ``rate_hz``) within the filter's reach, 2 / ``cutoff_hz`` s, of a rest: |v| below
+    ``floor`` (m/s) for that long."""
+    reach = max(1, int(round(2.0 * rate_hz / cutoff_hz)))
+    still = (np.abs(v) < floor).astype(float)
+    rest = np.convolve(still, np.ones(reach), "same") >= reach - 0.5
+    return np.convolve(rest.astype(float), np.ones(2 * reach + 1), "same") > 0
+
+
+def _hump(rows: _Rows, vs: float) -> tuple:
+    """``(column, seen share)``: the Stribeck hump exp(−(v/vs)²)·sign(v) (vs m/s) on the rows, seen as the force
+    is away from rests and zero at rest; and the RMS of the hump so seen over that of the hump at the original
+    rate (a hump shorter than the filter passes is seen only as its rounded trace)."""
+    if vs not in rows.humps:
+        at_rows = np.exp(-(rows.v / vs) ** 2) * (np.abs(rows.v) >= rows.velocity_floor) * _sign(rows.v, rows.velocity_floor)
+        humps = [np.exp(-(f.v / vs) ** 2) * _sign(f.v, f.floor) for f in rows.full_rates]
+        seen = np.concatenate([f.as_the_force(hump) for f, hump in zip(rows.full_rates, humps)])
+        whole = _rms(np.concatenate(humps))
+        rows.humps[vs] = np.where(rows.near_rest, at_rows, seen), (_rms(seen) / whole if whole > 0 else 0.0)
+    return rows.humps[vs]
 
 
 def _held_direction(v: np.ndarray, floor: float) -> np.ndarray:
@@ -473,7 +551,7 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
 def _single_columns(rows: _Rows, on: np.ndarray, centre: float) -> dict:
     """The one-column candidates, id -> (N,): what :func:`_candidates` builds them from and what the ambiguity
     check puts in an accepted term's place (``on`` the real rows; the spring's slope about ``centre``, m)."""
-    columns = {"coulomb_friction": _sign(rows.v, rows.velocity_floor) * on, "load_force": -on,
+    columns = {"coulomb_friction": rows.coulomb_sign * on, "load_force": -on,
                "position_spring": (rows.x - centre) * on, "mass_change": rows.a * on}
     if rows.force_nominal is not None:
         columns["force_gain"] = rows.force_nominal * on
@@ -515,12 +593,14 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             top = STRIBECK_SPEED_SHARE * float(np.median(moving))
             # the hump is a friction of sliding: zero at rest, where the static friction holds whatever force the
             # loop left (an integrator's friction compensation), which a hump reaching into the rest rows would take
-            sliding = (np.abs(rows.v) >= floor).astype(float)
             grid = np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 16)
             ratio = grid[1] / grid[0]
             for _ in range(2):  # the grid, then a finer one around its best point
                 for vs in grid:
-                    column = (np.exp(-(rows.v / vs) ** 2) * sliding * single["coulomb_friction"])[:, None]
+                    hump, seen = _hump(rows, vs)
+                    if seen < HUMP_SEEN_SHARE:
+                        continue  # too short for the filter: its size would be a guess from a rounded trace
+                    column = (hump * on)[:, None]
                     c, r = _fit(column[train], residual[train])
                     ssr = float(r @ r)
                     # only a hump above the sliding level (Fs > Fc) is physical: a dip near rest is the filter's
@@ -1311,13 +1391,10 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
     if not wald > max(stats.chi2.ppf(0.95, tested.size), tested.size * np.log(n_eff)) or not _physical(term, c[-k:]):
         return None
     if term.speeding_split is not None:
-        # the same function of speed slowing down and speeding up: the two halves' coefficients not told apart
-        split = np.column_stack([design, term.speeding_split])
-        cs, rs = _fit(split[train], target[train])
-        cov_split = _hac_covariance(split[train], rs)[-2:, -2:]
-        contrast = np.array([1.0, -1.0])
-        variance = float(contrast @ cov_split @ contrast)
-        if not variance > 0 or float(contrast @ cs[-2:]) ** 2 / variance > stats.chi2.ppf(0.95, 1):
+        # a function of speed acts slowing down and speeding up: both halves' coefficients above zero, the smaller
+        # at least HALVES_AGREE of the larger (a breakaway after a stick is a transient of the second half only)
+        halves, _ = _fit(np.column_stack([design, term.speeding_split])[train], target[train])
+        if not (np.all(halves[-2:] > 0) and np.min(halves[-2:]) >= HALVES_AGREE * np.max(halves[-2:])):
             return None
     score = _held_out_ssr(trial, target, train, folds) if folds else float(r @ r)
     if folds and not score < held_out_now * (1 - 1e-3):
