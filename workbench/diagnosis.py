@@ -199,7 +199,7 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     decimation = max(1, int(rate // TARGET_RATE_HZ))
     rows = t_ns.size // decimation
     if duration < MINIMUM_DURATION_S or rows < MINIMUM_ROWS:
-        holes = " with holes in its time stamps" if np.any(steps > 1.5 * np.median(steps)) else ""
+        holes = " with holes in its time stamps" if _has_holes(t_ns, period) else ""
         raise InputError(f"{what}: {duration:.3g} s ({t_ns.size} samples{holes}) is too short; the diagnosis needs at "
                          f"least {MINIMUM_DURATION_S:g} s and {MINIMUM_ROWS} rows at about {TARGET_RATE_HZ:g} Hz")
     if np.ptp(position) <= 0 or np.ptp(force) <= 0:
@@ -263,13 +263,18 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
                          channel=channel.name)
 
 
+def _has_holes(t_ns: np.ndarray, period: float) -> bool:
+    """Whether the stamps (ns) step beyond 1.5 ``period`` s anywhere: samples lost in capture."""
+    return bool(np.any(np.diff(t_ns) > 1.5 * period * 1e9))
+
+
 def _on_uniform_grid(t_ns: np.ndarray, series: list, period: float) -> tuple:
     """``(grid t_ns, series on it, filled (N,) bool)``: where the stamps leave a hole (a step beyond 1.5
     ``period`` s: samples lost in capture), the series (each like ``t_ns``) linearly interpolated onto the grid of
     ``period`` from the first stamp; ``filled`` marks the grid samples farther than half a period from any stamp.
     Without a hole, the stamps and series as they are (a jitter of the stamps is not resampled)."""
     step = period * 1e9
-    if not np.any(np.diff(t_ns) > 1.5 * step):
+    if not _has_holes(t_ns, period):
         return t_ns, series, np.zeros(t_ns.size, bool)
     grid = t_ns[0] + np.round(np.arange(int(round((t_ns[-1] - t_ns[0]) / step)) + 1) * step).astype(np.int64)
     after = np.clip(np.searchsorted(t_ns, grid), 1, t_ns.size - 1)
