@@ -179,9 +179,36 @@ def _find_channel(recording, axis: str, what: str):
                      f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'})")
 
 
+@dataclass(frozen=True)
+class _AxisSamples:
+    """One axis of a recording as read, checked and put on a uniform grid, before any filter: what
+    :func:`prepare` filters at a cut-off (read once, filtered again when the cut-off is lowered)."""
+
+    what: str
+    channel: str
+    #: (samples,) ns, on the grid of the median period
+    t_ns: np.ndarray
+    #: (samples,) m and command units; ``others`` the other axis's position (m), or none
+    position: np.ndarray
+    force: np.ndarray
+    others: list
+    #: (samples,) the grid samples filled in by interpolation (holes in the stamps)
+    filled: np.ndarray
+    period: float
+    decimation: int
+    #: one-sided densities (m²/Hz) of the position noise, all of it and the part the force answers
+    noise_psd: float
+    answered_psd: float
+
+
 def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: float | None = None) -> KinematicData:
     """Filter, differentiate and decimate ``axis`` of ``recording``, at the decimated Nyquist frequency or the
     lower ``cutoff_hz`` (Hz); InputError says what the data lacks."""
+    return _filtered(_read_axis(recording, axis, what), cutoff_hz)
+
+
+def _read_axis(recording, axis: str, what: str) -> _AxisSamples:
+    """``axis`` of ``recording`` checked (InputError says what the data lacks) and on a uniform grid."""
     channel = _find_channel(recording, axis, what)
     t_ns = np.asarray(channel.t_ns)
     if t_ns.size < 20:
@@ -211,10 +238,6 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     if np.ptp(position) < 50 * max(resolution, 1e-12) or np.count_nonzero(steps_x) < 0.02 * steps_x.size:
         raise InputError(f"{what}: {axis}/pos barely moves ({np.ptp(position):.3g} m over {duration:.3g} s); "
                          "nothing to learn from (the axis must move)")
-    cutoff = rate / (2 * decimation) if decimation > 1 else 0.2 * rate
-    if cutoff_hz is not None:
-        cutoff = min(cutoff, cutoff_hz)
-    b, a = sp_signal.butter(4, min(cutoff / (rate / 2), 0.99))
     others = []
     other_axis = {"x": "y", "y": "x"}.get(axis)
     if other_axis is not None:
@@ -227,8 +250,21 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
                     others.append(np.asarray(c[key], dtype=float))
                     break
     t_ns, (position, force, *others), filled = _on_uniform_grid(t_ns, [position, force] + others, period)
-    stack = np.vstack([position, force] + others)
-    filtered = sp_signal.filtfilt(b, a, stack, axis=1)
+    noise_psd, answered_psd = _position_noise_psd(position, force, rate)
+    return _AxisSamples(what, channel.name, t_ns, position, force, others, filled, period, decimation, noise_psd,
+                        answered_psd)
+
+
+def _filtered(samples: _AxisSamples, cutoff_hz: float | None) -> KinematicData:
+    """``samples`` filtered at the decimated Nyquist frequency or the lower ``cutoff_hz`` (Hz), differentiated
+    and decimated."""
+    what, t_ns, period, decimation, others = samples.what, samples.t_ns, samples.period, samples.decimation, samples.others
+    rate = 1.0 / period
+    cutoff = rate / (2 * decimation) if decimation > 1 else 0.2 * rate
+    if cutoff_hz is not None:
+        cutoff = min(cutoff, cutoff_hz)
+    b, a = sp_signal.butter(4, min(cutoff / (rate / 2), 0.99))
+    filtered = sp_signal.filtfilt(b, a, np.vstack([samples.position, samples.force] + others), axis=1)
     xf = filtered[0]
     v = np.gradient(xf, period)
     acc = np.gradient(v, period)
@@ -246,22 +282,21 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     edge = max(1, int(round(EDGE_S * rate / decimation)))
     keep = np.zeros(decimated.shape[1], bool)
     keep[edge:decimated.shape[1] - edge] = True
-    near = _near_long_holes(time, filled, period, reach_s=2.0 / cutoff + decimation * period)
+    near = _near_long_holes(time, samples.filled, period, reach_s=2.0 / cutoff + decimation * period)
     keep &= ~near
     d = decimated[:, keep]
+    filled = int(np.count_nonzero(samples.filled))
     if d.shape[1] < MINIMUM_ROWS:
         raise InputError(f"{what}: {d.shape[1]} rows are left once the holes in its time stamps are left out; the "
-                         f"diagnosis needs at least {MINIMUM_ROWS} (lost samples: {int(np.count_nonzero(filled))})")
+                         f"diagnosis needs at least {MINIMUM_ROWS} (lost samples: {filled})")
     if np.sqrt(np.mean(d[1] ** 2)) <= 0:
         raise InputError(f"{what}: the axis does not move; nothing to learn from")
-    noise_psd, answered_psd = _position_noise_psd(position, force, rate)
-    full_rate = _FullRate(v, 2 * _velocity_noise(noise_psd, cutoff, rate), b, a, decimation, keep)
+    full_rate = _FullRate(v, 2 * _velocity_noise(samples.noise_psd, cutoff, rate), b, a, decimation, keep)
     return KinematicData(full_rate=full_rate, t=time[keep], x=d[0], v=d[1], a=d[2], jerk=d[3], force=d[4],
                          other=d[5:7].T.copy() if others else None, rate_hz=rate / decimation, cutoff_hz=cutoff,
                          period_s=period, decimation=decimation, start_s=t_ns[0] / 1e9,
-                         noise_psd=answered_psd,
-                         filled_samples=int(np.count_nonzero(filled)), rows_left_out=int(np.count_nonzero(near)),
-                         channel=channel.name)
+                         noise_psd=samples.answered_psd, filled_samples=filled,
+                         rows_left_out=int(np.count_nonzero(near)), channel=samples.channel)
 
 
 def _has_holes(t_ns: np.ndarray, period: float) -> bool:
@@ -317,11 +352,17 @@ def _position_noise_psd(position: np.ndarray, force: np.ndarray, rate: float) ->
     return whole, whole * answered
 
 
-def _velocity_noise(psd: float, cutoff_hz: float, rate: float) -> float:
-    """RMS (m/s) of white position noise of one-sided density ``psd`` (m²/Hz) in the velocity of the position
-    filtered at ``cutoff_hz`` (the zero-phase Butterworth's power gain 1 / (1 + (f/fc)^8)^2)."""
+def _filtered_noise_power(psd: float, gain, cutoff_hz: float, rate: float) -> float:
+    """The power of white position noise of one-sided density ``psd`` (m²/Hz) through ``gain`` (ω rad/s -> the
+    power gain of what is made of the position) and the zero-phase Butterworth at ``cutoff_hz`` (power gain
+    1 / (1 + (f/fc)^8)^2), up to half the ``rate`` (Hz)."""
     f = np.linspace(0.0, 0.5 * rate, 4000)
-    return math.sqrt(float(np.trapezoid(psd * (2 * np.pi * f) ** 2 / (1 + (f / cutoff_hz) ** 8) ** 2, f)))
+    return float(np.trapezoid(psd * gain(2 * np.pi * f) / (1 + (f / cutoff_hz) ** 8) ** 2, f))
+
+
+def _velocity_noise(psd: float, cutoff_hz: float, rate: float) -> float:
+    """RMS (m/s) of white position noise of density ``psd`` (m²/Hz) in the velocity of the filtered position."""
+    return math.sqrt(_filtered_noise_power(psd, np.square, cutoff_hz, rate))
 
 
 def _mass_viscous_lag(data: KinematicData) -> np.ndarray:
@@ -337,13 +378,13 @@ def _noise_cutoff(data: KinematicData) -> float:
     :data:`NOISE_FORCE_SHARE` of the RMS force command: white noise of density ``data.noise_psd`` through the
     model, the differences and the zero-phase Butterworth (power gain 1 / (1 + (f/fc)^8)^2)."""
     mass, viscous, lag = _mass_viscous_lag(data)
-    f = np.linspace(0.0, 0.5 / data.period_s, 4000)
-    omega = 2 * np.pi * f
-    gain = (mass * omega**2) ** 2 + (viscous * omega - lag * omega**3) ** 2
     allowed = (NOISE_FORCE_SHARE * _rms(data.force)) ** 2
 
+    def gain(omega):
+        return (mass * omega**2) ** 2 + (viscous * omega - lag * omega**3) ** 2
+
     def noise_force(cutoff):  # its power, N²
-        return float(np.trapezoid(data.noise_psd * gain / (1 + (f / cutoff) ** 8) ** 2, f))
+        return _filtered_noise_power(data.noise_psd, gain, cutoff, 1.0 / data.period_s)
     if data.cutoff_hz <= MINIMUM_CUTOFF_HZ or noise_force(data.cutoff_hz) <= allowed:
         return data.cutoff_hz
     if noise_force(MINIMUM_CUTOFF_HZ) >= allowed:
@@ -906,13 +947,14 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         raise InputError(f"--axis must be a name like x or y, got {axis!r}")
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
         raise InputError(f"--train-fraction must be in [0.1, 0.95], got {train_fraction!r}")
-    real = prepare(recording, axis, what="recording")
+    samples = _read_axis(recording, axis, "recording")
+    real = _filtered(samples, None)
     nyquist_cutoff = real.cutoff_hz
     # refitted, the nominal coefficients take the bias of the noise the loop answers; against --sim they are the
     # simulation's, whose run answers its own noise alike
     cutoff = _noise_cutoff(real) if sim is None else real.cutoff_hz
     if cutoff < real.cutoff_hz:
-        real = prepare(recording, axis, what="recording", cutoff_hz=cutoff)
+        real = _filtered(samples, cutoff)
     held = prepare(validate, axis, what="--validate", cutoff_hz=cutoff) if validate is not None else None
     # a command that pushes against the position's direction (an encoder counting the other way) refits a negative
     # mass and a negative viscous friction, and every friction and spring with the wrong sign: it is diagnosed
@@ -1274,15 +1316,16 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
         accepted = _forward(accepted, rows, target, base, train, folds, real, threshold, with_sim=with_sim,
                             only=only, step_rows=step_rows, dropped=dropped)
         side_band = None
-        for index, term in enumerate(accepted):  # a ripple's period refined again beside the terms chosen after it
+        for index, term in enumerate(accepted):  # a step's time and a ripple's period again, beside the terms after it
+            if term.id not in ("step_disturbance", "force_ripple"):
+                continue
+            others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
             if term.id == "step_disturbance":
                 # its time placed again beside them: chosen before a spring or a load, it was placed on their force
-                others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
                 coefficients, _ = _fit(others[train], target[train])
                 on = real.astype(float) if step_rows is None else real * step_rows
                 accepted[index] = _step_candidate(rows, target - others @ coefficients, train & real, on) or term
-            if term.id == "force_ripple":
-                others = np.column_stack([base] + [t.columns for j, t in enumerate(accepted) if j != index])
+            else:
                 avoid = tuple(t.shape["period_m"] for j, t in enumerate(accepted) if j != index and t.id == "force_ripple")
                 accepted[index], pinned = _refine_ripple(term, rows, others, target, train, real.astype(float), avoid)
                 if pinned and side_band is None:
