@@ -378,6 +378,23 @@ def test_stribeck_seen_through_the_dip_the_filter_leaves_at_sharp_reversals():
     effects = {e["id"]: e["parameters"] for e in diagnose(_by_hand(x, friction)).report["effects"]}
     assert set(effects) == {"stribeck_friction"}
     assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(fc, rel=0.05)
+
+
+@pytest.mark.parametrize("vs", [0.004, 0.008, 0.015])
+def test_the_stribeck_velocity_is_searched_with_the_model_beside_the_hump(vs):
+    """Each hump of the vs search is fitted beside the Coulomb level and the refitted mass and viscous friction.
+    Fitted alone to their residual, it lost the share of the hump they had taken, and a narrower hump won:
+    vs 15–36 % low and Fs 6–7 % high on these two sines."""
+    t, x = _two_sines()
+    v = np.gradient(x, t)
+    fc, fs = 1.0, 1.6
+    friction = (fc + (fs - fc) * np.exp(-(v / vs) ** 2)) * np.sign(v)
+    effects = {e["id"]: e["parameters"] for e in diagnose(_by_hand(x, friction)).report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    found = effects["stribeck_friction"]
+    assert found["vs_m_s"] == pytest.approx(vs, rel=0.05)
+    assert found["Fc_N"] == pytest.approx(fc, rel=0.02)
+    assert found["Fs_N"] == pytest.approx(fs, rel=0.02)
     # the rounded reversal still pulls the hump's height down a little
     assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(fs, rel=0.15)
 

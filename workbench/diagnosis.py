@@ -606,9 +606,9 @@ def _single_columns(rows: _Rows, on: np.ndarray, centre: float) -> dict:
 
 
 def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: list, *, with_sim: bool,
-                real: np.ndarray, step_rows: np.ndarray | None = None, dropped: tuple = ()) -> list:
-    """The terms to try next, given the current residual; none of the ``dropped`` ones (ids, and ripples by
-    period)."""
+                real: np.ndarray, design: np.ndarray, step_rows: np.ndarray | None = None, dropped: tuple = ()) -> list:
+    """The terms to try next, given the current residual of ``design`` (the base and accepted terms' columns);
+    none of the ``dropped`` ones (ids, and ripples by period)."""
     names = [term.id for term in accepted]
     floor = rows.velocity_floor
     on = real.astype(float)  # candidate terms act on the real rows only (zero on the simulation's)
@@ -648,7 +648,11 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                     if seen < HUMP_SEEN_SHARE:
                         continue  # too short for the filter: its size would be a guess from a rounded trace
                     column = (hump * on)[:, None]
-                    c, r = _fit(column[train], residual[train])
+                    # fitted with the design beside it (the Coulomb level, the refitted mass and viscous friction),
+                    # through its part apart from the design: fitted alone to the residual, the hump's share those
+                    # had already taken was lost, and a narrower hump won (vs 26 % low, Fs 7 % high by hand)
+                    _, apart = _fit(design[train], column[train])
+                    c, r = _fit(apart, residual[train])
                     ssr = float(r @ r)
                     # only a hump above the sliding level (Fs > Fc) is physical: a dip near rest is the filter's
                     # smoothing of a reversal, not friction
@@ -1381,7 +1385,7 @@ def _forward(accepted, rows, target, base, train, folds, real, threshold, *, wit
     coefficients, _ = _fit(design[train], target[train])
     full_residual = target - design @ coefficients
     while len(accepted) < MAX_TERMS:
-        candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real,
+        candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real, design=design,
                                  step_rows=step_rows, dropped=tuple(dropped))
         candidates = [c for c in candidates if (only is None or c.id in only) and c.id not in dropped]
         now = _baseline(design, target, train, folds)
