@@ -16,12 +16,12 @@ import dataclasses
 import os
 
 import pytest
+from tolerances import tolerance_error
 
 pytestmark = pytest.mark.skipif(os.environ.get("WORKBENCH_BLIND") != "1",
                                 reason="the blind diagnosis suite runs with WORKBENCH_BLIND=1")
 
 COUNTED_SHARE = 0.05
-MAGNITUDES = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg")
 
 
 def _parameter_errors(truth, reported, case):
@@ -29,20 +29,11 @@ def _parameter_errors(truth, reported, case):
     rows = []
     # on a foreign axis the force-like parameters are known only in the units of the force command
     for key, true in truth.command_units.items():
-        if key in MAGNITUDES:
-            tolerance, error_of = 0.1 * abs(true), lambda v, t=true: v - t
-        elif key == "gain":
-            tolerance, error_of = 0.1 * abs(true - 1.0), lambda v, t=true: (v - 1.0) - (t - 1.0)
-        elif key == "period_m":
-            tolerance, error_of = 0.03 * true, lambda v, t=true: v - t
-        elif key == "delay_s":
-            tolerance, error_of = 0.5 * case.period_s, lambda v, t=true: v - t
-        elif key == "x0_m":
-            tolerance, error_of = 0.1 * case.travel_m, lambda v, t=true: v - t
-        else:  # vs_m_s, phase_rad, t_s, saturation_N: not among the targets
-            continue
         value = reported.get(key)
-        rows.append((key, abs(error_of(float(value))) / tolerance if value is not None else float("inf")))
+        error = tolerance_error(key, float(value) if value is not None else 0.0, true, travel_m=case.travel_m,
+                                period_s=case.period_s)
+        if error is not None:
+            rows.append((key, error if value is not None else float("inf")))
     return rows
 
 

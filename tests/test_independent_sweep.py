@@ -14,6 +14,7 @@ import os
 
 import numpy as np
 import pytest
+from tolerances import STEP_TIME_S, tolerance_error
 
 pytestmark = pytest.mark.skipif(os.environ.get("WORKBENCH_INDEPENDENT") != "1",
                                 reason="the independent sweep runs with WORKBENCH_INDEPENDENT=1")
@@ -79,15 +80,12 @@ def _draw(index: int):
     return cascade_axis.record(reference, **plant, **physics), effect, truth, kind, rate, float(np.ptp(reference))
 
 
-def _error(key, value, true, travel):
-    """The error of ``value`` in units of its tolerance (≤ 1 is within)."""
-    if key == "period_m":
-        return abs(value - true) / (0.03 * true)
-    if key == "x0_m":
-        return abs(value - true) / (0.1 * travel)
+def _error(key, value, true, travel, rate):
+    """The error of ``value`` in units of its tolerance (≤ 1 is within): the issue's, and a step's time within
+    :data:`tolerances.STEP_TIME_S`."""
     if key == "t_s":
-        return abs(value - true) / 0.05
-    return abs(value - true) / (0.1 * abs(true))
+        return abs(value - true) / STEP_TIME_S
+    return tolerance_error(key, value, true, travel_m=travel, period_s=1.0 / rate)
 
 
 @pytest.fixture(scope="module")
@@ -117,7 +115,7 @@ def test_independent_sweep(results):
             if effect in reported:
                 found[(effect, kind)] = found.get((effect, kind), 0) + 1
                 for key, true in truth.items():
-                    error = _error(key, reported[effect][key], true, travel)
+                    error = _error(key, reported[effect][key], true, travel, rate)
                     checks += 1
                     failures += not error <= 1.0
                     notes.append(f"{key} {error:.2f}")
