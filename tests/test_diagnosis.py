@@ -852,6 +852,37 @@ def test_a_step_chosen_before_a_spring_is_placed_again_beside_it():
     assert effects["position_spring"]["x0_m"] == pytest.approx(0.005, abs=0.1 * np.ptp(reference))
 
 
+@pytest.mark.parametrize("effect", [{"coulomb": 0.4}, {"load": 0.4}, {"coulomb": 0.4, "load": 0.3}])
+def test_a_friction_and_a_load_in_one_direction_motion_are_reported_ambiguous(effect):
+    """Moves all in +x (unequal steps) under the cascade loop of tests/cascade_axis.py: a friction's sliding level
+    and a load make the same force in motion, and at the stops the static friction holds whatever force the loop
+    left, so nothing tells them apart (the issue's own example). Before, the split was guessed: a Coulomb friction
+    of 0.2 (in command units) alone came out a friction of 0.107 and a load of 0.097, with no word of doubt."""
+    import cascade_axis
+
+    reference = cascade_axis.moves(np.cumsum(np.random.default_rng(1).uniform(0.003, 0.009, 14)), 0.4, 0.3, 1000.0)
+    recording = cascade_axis.record(reference, rate=1000.0, mass=3.0, viscous=20.0, gain=2.0, lag=0.3e-3,
+                                    bandwidth_hz=15.0, resolution=0.5e-6, noise=0.3e-6, seed=2, **effect)
+    report = diagnose(recording).report
+    assert not {"coulomb_friction", "load_force"} & {e["id"] for e in report["effects"]}
+    assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
+
+
+def test_a_force_that_comes_with_the_first_motion_is_no_step():
+    """The generator's case 007 of seed 6: a Stribeck friction in one-direction motion under PID with feed-forward,
+    from a rest where no force is held. The force the motion needs comes with the first motion and stays, held at
+    every stop by the static friction: a step at the first motion fitted it, and a step of −0.32 at 0.22 s was
+    reported. Scanned from the first motion on, no step is; the force is a load or a friction, which one-direction
+    motion does not tell apart."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(6)[7])
+    assert case.name == "007-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
+    report = diagnose(blind(case.recording), axis=case.axis).report
+    assert "step_disturbance" not in {e["id"] for e in report["effects"]}
+    assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
+
+
 def _with_holes(recording, lost):
     """``recording`` without the samples where ``lost`` (bool, one per sample) is set: packets lost in capture."""
     channel = recording.channel("x/position_loop")

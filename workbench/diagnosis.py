@@ -840,8 +840,13 @@ def _sup_wald_critical(trim: float, level: float) -> float:
 
 
 def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.ndarray) -> Term | None:
-    """A step of the force at an unknown time (:func:`_change_point` on the rows of ``mask``), or None."""
+    """A step of the force at an unknown time (:func:`_change_point` on the rows of ``mask`` from the first motion),
+    or None."""
     index = np.flatnonzero(mask)
+    # from the first motion on: before it no force the motion needs has acted yet, so a step there is the
+    # motion's own (a friction, or a load the static friction held at the start), not one in time
+    moving = np.flatnonzero(np.abs(rows.v[index]) > 5 * rows.velocity_floor)
+    index = index[moving[0]:] if moving.size else index[:0]
     found = _change_point(rows.t[index], rows.v[index], residual[index], rows.velocity_floor)
     if found is None:
         return None
@@ -1494,7 +1499,8 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     """Pairs (accepted term, other candidate) this data cannot tell apart: with the other accepted terms kept,
     the other candidate in the stead of the term's tested columns explains at least :data:`AMBIGUITY_SHARE` of
     the force error (on the rows ``train``) they explain, with a physical sign and the refitted mass (column ``mass_column`` of ``base``,
-    or None) still positive."""
+    or None) still positive. The dry friction's candidate is its sliding sign and the force it holds at rest (the
+    held direction); beside an accepted friction, that held force alone."""
     if not accepted:
         return []
     # the spring is tried with its rest position at the mean position, as its candidate is built: a rest
@@ -1503,6 +1509,15 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     if not with_sim:  # mass and force gain are candidates only against --sim
         simple = {k: v for k, v in simple.items() if k not in ("mass_change", "force_gain")}
     positive = ("coulomb_friction", "position_spring")
+    ids = {t.id for t in accepted}
+    rivals = {k: v[:, None] for k, v in simple.items()}
+    held = rows.held_direction * real
+    friction = "coulomb_friction" in ids  # a Stribeck friction completes a Coulomb one
+    if np.any(held[train]):
+        # at the stops the static friction holds whatever force the loop left, up to its breakaway: in one-
+        # direction motion the sliding level and that held force make up a constant, as a load does, and a load
+        # beside a friction is told from it only by the force held at rest, which the friction leaves open
+        rivals["coulomb_friction"] = held[:, None] if friction else np.column_stack([simple["coulomb_friction"], held])
     y = target[train]
     out, seen = [], set()
     for index, term in enumerate(accepted):
@@ -1519,11 +1534,14 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
         explained = float(r0 @ r0 - rt @ rt)
         if explained <= 0:
             continue
-        for other, column in simple.items():
-            if other == term.id or (term.id, other) in seen or other in {t.id for t in accepted}:
+        for other, column in rivals.items():
+            held_alone = other == "coulomb_friction" and friction
+            if other == term.id or (term.id, other) in seen or (other in ids and not held_alone):
                 continue
             c, ro = _fit(np.column_stack([kept, column[train]]), y)
-            if (other in positive and not c[-1] > 0) or (mass_column is not None and not c[mass_column] > 0):
+            # the sign of a friction's sliding level or of a spring's slope (a held force may have either)
+            signed = other in positive and not held_alone
+            if (signed and not c[-column.shape[1]] > 0) or (mass_column is not None and not c[mass_column] > 0):
                 continue
             share = float(r0 @ r0 - ro @ ro) / explained
             if share >= AMBIGUITY_SHARE:
