@@ -1539,9 +1539,9 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
             if other == term.id or (term.id, other) in seen or (other in ids and not held_alone):
                 continue
             c, ro = _fit(np.column_stack([kept, column[train]]), y)
-            # the sign of a friction's sliding level or of a spring's slope (a held force may have either)
-            signed = other in positive and not held_alone
-            if (signed and not c[-column.shape[1]] > 0) or (mass_column is not None and not c[mass_column] > 0):
+            # a friction's sliding level, the force it holds at rest and a spring's slope are positive: the loop
+            # holds at a stop what it pushed against the friction, along the last motion
+            if (other in positive and not c[-column.shape[1]] > 0) or (mass_column is not None and not c[mass_column] > 0):
                 continue
             share = float(r0 @ r0 - ro @ ro) / explained
             if share >= AMBIGUITY_SHARE:
