@@ -1512,12 +1512,15 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     ids = {t.id for t in accepted}
     rivals = {k: v[:, None] for k, v in simple.items()}
     held = rows.held_direction * real
-    friction = "coulomb_friction" in ids  # a Stribeck friction completes a Coulomb one
+    held_alone = set()  # accepted ids whose rival is the force they hold at rest
     if np.any(held[train]):
         # at the stops the static friction holds whatever force the loop left, up to its breakaway: in one-
         # direction motion the sliding level and that held force make up a constant, as a load does, and a load
         # beside a friction is told from it only by the force held at rest, which the friction leaves open
-        rivals["coulomb_friction"] = held[:, None] if friction else np.column_stack([simple["coulomb_friction"], held])
+        if "coulomb_friction" in ids:  # a Stribeck friction completes a Coulomb one
+            rivals["coulomb_friction"], held_alone = held[:, None], {"coulomb_friction"}
+        else:
+            rivals["coulomb_friction"] = np.column_stack([simple["coulomb_friction"], held])
     y = target[train]
     out, seen = [], set()
     for index, term in enumerate(accepted):
@@ -1535,8 +1538,7 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
         if explained <= 0:
             continue
         for other, column in rivals.items():
-            held_alone = other == "coulomb_friction" and friction
-            if other == term.id or (term.id, other) in seen or (other in ids and not held_alone):
+            if other == term.id or (term.id, other) in seen or other in ids - held_alone:
                 continue
             c, ro = _fit(np.column_stack([kept, column[train]]), y)
             # a friction's sliding level, the force it holds at rest and a spring's slope are positive: the loop
