@@ -593,6 +593,22 @@ def test_a_stribeck_hump_beside_a_drifting_friction_is_chosen_beside_the_drift()
     assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
 
 
+def test_a_load_beside_a_drifting_friction_in_one_direction_motion_is_named():
+    """The generator's case 088 of seed 5: a load (5 % of the force command) in one-direction moves beside a
+    friction that drifts over the run. The spring that had taken the load as its rest position stood in for the
+    drift and was dropped beside it, the load with it; a ripple that passed beside the drift without the load then
+    stayed, since a choice dropping it was not taken, though beside the load it fails. That choice is taken now
+    too where its terms predict the held-out blocks better (without the drift's ramps): the load is named."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(5)[88])
+    (truth,) = case.truth
+    assert case.name == "088-generic-load_force-outside" and case.outside_physics == ("friction_drift",)
+    effects = {e["id"]: e["parameters"] for e in diagnose(blind(case.recording), axis=case.axis).report["effects"]}
+    assert set(effects) == {"load_force"}
+    assert effects["load_force"]["F_N"] == pytest.approx(truth.command_units["F_N"], rel=0.1)
+
+
 def test_a_friction_beside_a_force_gain_is_reported_in_newtons_of_force():
     """The generator's case 051 of seed 2: a table whose drive gives 0.925 of the commanded force, and a Coulomb
     friction. The command is the force over the gain, so the friction's coefficient is in units of the command;

@@ -1068,7 +1068,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     # to matter) would bias the effects' sizes, however small, and hides the smaller ones in its correlated
     # residual: it is fitted beside them as an unreported nuisance, a term that then fails the tests (one that
     # stood in for the drift) is dropped, and more terms are offered beside it; but a choice that drops a term
-    # passing beside the drift is not taken (the ramps, fitted to what the terms left, stood in for a second step)
+    # passing beside the drift is taken only where its terms predict the held-out blocks better without the ramps
+    # (beside them, the ramps fitted to what the terms left stood in for a second step)
     own = selection & (recording_rows > 0)
     design = np.column_stack([base] + [t.columns for t in accepted])
     coefficients, _ = _fit(design[selection], target[selection])
@@ -1082,7 +1083,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             accepted.pop(failing)
         more = _select(rows, target, with_ramps, selection, folds, is_real, threshold, with_sim=sim is not None,
                        only=None, step_rows=recording_rows, start=accepted)
-        if {t.id for t in accepted} <= {t.id for t in more}:
+        def held_out(terms):
+            return _held_out_ssr(np.column_stack([base] + [t.columns for t in terms]), target, selection, folds)
+        if {t.id for t in accepted} <= {t.id for t in more} or held_out(more) < held_out(accepted):
             accepted = more
     # ambiguity between accepted terms and the candidates they can be mistaken for
     ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
