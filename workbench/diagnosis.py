@@ -3,13 +3,15 @@
 The method (docs/diagnosis.md) is inverse dynamics on filtered, decimated data: the force command of
 one axis is written as ``F = M·a + B·v + c_lag·jerk + Σ terms`` with every term linear in its
 coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocity, a step time — are
-searched on a grid or by a spectrum and then held; the friction, a function of the velocity that steps at a
+searched on a grid or by a spectrum, beside the other terms, and then held; the friction, a function of the velocity that steps at a
 reversal, is evaluated at the original rate and filtered as the force is, away from rests). Candidates of the effect catalogue
 (:mod:`workbench.effects`) are added by forward selection, and dropped again when a later term makes them
 redundant; a term is accepted only when it lowers the held-out error (time blocks of the recording held out
 in turn, or another recording), passes an information criterion (BIC's penalty with the effective number of
 samples of the correlated residual, on its Newey–West (HAC) Wald statistic), is larger than its HAC 95 %
 interval, and moves at least :data:`MINIMUM_FORCE_SHARE` of the RMS force.
+Terms the data cannot tell apart (a friction and a load in one-direction motion, a spring and the refitted mass
+on one sine) are reported as ambiguous, not named.
 What remains is described as unexplained residual (frequency, position, velocity, time) in N.
 With a ``--sim`` of the same run, the simulation's own residual is subtracted sample by sample when that
 predicts the held-out force better than the fitted nominal lag; a chosen ripple's period is refined by
