@@ -378,6 +378,8 @@ def test_stribeck_seen_through_the_dip_the_filter_leaves_at_sharp_reversals():
     effects = {e["id"]: e["parameters"] for e in diagnose(_by_hand(x, friction)).report["effects"]}
     assert set(effects) == {"stribeck_friction"}
     assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(fc, rel=0.05)
+    # the rounded reversal still pulls the hump's height down a little
+    assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(fs, rel=0.15)
 
 
 @pytest.mark.parametrize("vs", [0.004, 0.008, 0.015])
@@ -395,8 +397,19 @@ def test_the_stribeck_velocity_is_searched_with_the_model_beside_the_hump(vs):
     assert found["vs_m_s"] == pytest.approx(vs, rel=0.05)
     assert found["Fc_N"] == pytest.approx(fc, rel=0.02)
     assert found["Fs_N"] == pytest.approx(fs, rel=0.02)
-    # the rounded reversal still pulls the hump's height down a little
-    assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(fs, rel=0.15)
+
+
+@pytest.mark.parametrize("share, at_top", [(0.1, False), (1.0, True)])
+def test_a_stribeck_velocity_at_the_top_of_its_search_is_said(share, at_top):
+    """vs is searched as a low-speed effect, up to a step beyond a quarter of the median speed. A hump as wide as
+    the median speed is found there, at the top, with its levels off (Fc 1.50 for 1.0 on these two sines): the
+    report says that vs lies at the top of its search. A hump of a tenth of the median speed is not so marked."""
+    t, x = _two_sines()
+    v = np.gradient(x, t)
+    vs = share * float(np.median(np.abs(v)))
+    friction = (1.0 + 0.6 * np.exp(-(v / vs) ** 2)) * np.sign(v)
+    (entry,) = [e for e in diagnose(_by_hand(x, friction)).report["effects"] if e["id"] == "stribeck_friction"]
+    assert ("vs lies at the top of its search" in entry["explanation"]) == at_top
 
 
 def test_a_step_is_sized_as_a_change_of_level():

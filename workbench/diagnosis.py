@@ -644,11 +644,13 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             # loop left (an integrator's friction compensation), which a hump reaching into the rest rows would take
             grid = np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 16)
             ratio = grid[1] / grid[0]
+            highest = 0.0  # the largest vs tried
             for _ in range(2):  # the grid, then a finer one around its best point
                 for vs in grid:
                     hump, seen = _hump(rows, vs)
                     if seen < HUMP_SEEN_SHARE:
                         continue  # too short for the filter: its size would be a guess from a rounded trace
+                    highest = max(highest, vs)
                     column = (hump * on)[:, None]
                     # fitted with the design beside it (the Coulomb level, the refitted mass and viscous friction),
                     # through its part apart from the design: fitted alone to the residual, the hump's share those
@@ -666,13 +668,17 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         if best is not None:
             _, vs, column = best
             speeding = (rows.v * rows.a > 0)[:, None]
+            explanation = "friction that is higher near rest than when sliding (Stribeck)"
+            if vs >= highest:
+                explanation += (f"; vs lies at the top of its search ({STRIBECK_SPEED_SHARE:.0%} of the median speed, "
+                                "and a step beyond): the friction may fall on into operating speeds, which this "
+                                "low-speed hump does not hold, so its levels may be off")
 
             def parameters(c, context, vs=vs):
                 fc = context["by_id"]["coulomb_friction"][0]
                 return {"Fc_N": fc, "Fs_N": fc + c[0], "vs_m_s": vs}
             terms.append(Term("stribeck_friction", column, parameters,
-                              f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s",
-                              "friction that is higher near rest than when sliding (Stribeck)", {"vs_m_s": vs},
+                              f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s", explanation, {"vs_m_s": vs},
                               completes="coulomb_friction",
                               speeding_split=np.column_stack([column * ~speeding, column * speeding])))
     if "load_force" not in names and "position_spring" not in names:
