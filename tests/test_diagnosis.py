@@ -912,6 +912,21 @@ def test_a_force_that_comes_with_the_first_motion_is_no_step():
     assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
 
 
+def test_a_stops_overshoot_leaves_a_one_direction_friction_ambiguous_with_a_load():
+    """The generator's case 005 of seed 4: a one-way Stribeck friction (5 % of the force command) beside a friction
+    that drifts, whose stops overshoot back past the velocity floor. Taken from that overshoot, the direction held
+    at some stops was −1 among the +1, so the force held at rest no longer made up a constant with the sliding
+    level, and the friction was named a load. Taken from the last move (beyond five floors), it does: the load
+    and a friction are reported ambiguous, as one-direction motion leaves them."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(4)[5])
+    assert case.name == "005-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
+    report = diagnose(blind(case.recording), axis=case.axis).report
+    assert "load_force" not in {e["id"] for e in report["effects"]}
+    assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
+
+
 def _with_holes(recording, lost):
     """``recording`` without the samples where ``lost`` (bool, one per sample) is set: packets lost in capture."""
     channel = recording.channel("x/position_loop")

@@ -505,6 +505,8 @@ class _Rows:
     cutoff_hz: float
     #: at rest (|v| below the velocity floor), the direction of the last motion, else 0
     held_direction: np.ndarray | None = None
+    #: the same, of the last move (|v| beyond 5 floors), not of a stop's overshoot back
+    held_move_direction: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
     #: with --sim, the simulation model's moving mass (kg): the unit of a mass change's coefficient, which must stay > −1
@@ -524,10 +526,12 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     v = cat("v")
     floor = 0.005 * float(np.percentile(np.abs(v), 99))
     held = np.concatenate([_held_direction(p.v, floor) for p in parts])
+    held_move = np.concatenate([_held_direction(p.v, floor, 5 * floor) for p in parts])
     near = np.concatenate([_near_rest(p.v, floor, p.rate_hz, cutoff_hz) for p in parts])
     seen = np.concatenate([p.full_rate.as_the_force(_sign(p.full_rate.v, p.full_rate.floor)) for p in parts])
     return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held, near_rest=near,
-                 coulomb_sign=np.where(near, _sign(v, floor), seen), full_rates=tuple(p.full_rate for p in parts))
+                 coulomb_sign=np.where(near, _sign(v, floor), seen), full_rates=tuple(p.full_rate for p in parts),
+                 held_move_direction=held_move)
 
 
 def _near_rest(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) -> np.ndarray:
@@ -552,11 +556,11 @@ def _hump(rows: _Rows, vs: float) -> tuple:
     return rows.humps[vs]
 
 
-def _held_direction(v: np.ndarray, floor: float) -> np.ndarray:
-    """(N,) at the rows at rest (|v| < floor), the sign of the last velocity beyond it (0 before any motion);
-    0 where the axis moves."""
+def _held_direction(v: np.ndarray, floor: float, beyond: float | None = None) -> np.ndarray:
+    """(N,) at the rows at rest (|v| < floor), the sign of the last velocity beyond ``beyond`` (m/s; the floor by
+    default) (0 before any motion); 0 where the axis moves."""
     moving = np.abs(v) >= floor
-    last = np.maximum.accumulate(np.where(moving, np.arange(v.size), -1))
+    last = np.maximum.accumulate(np.where(np.abs(v) >= (floor if beyond is None else beyond), np.arange(v.size), -1))
     direction = np.where(last >= 0, np.sign(v[np.maximum(last, 0)]), 0.0)
     return np.where(moving, 0.0, direction)
 
@@ -1522,7 +1526,7 @@ def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_colum
     positive = ("coulomb_friction", "position_spring")
     ids = {t.id for t in accepted}
     rivals = {k: v[:, None] for k, v in simple.items()}
-    held = rows.held_direction * real
+    held = rows.held_move_direction * real
     held_alone = set()  # accepted ids whose rival is the force they hold at rest
     if np.any(held[train]):
         # at the stops the static friction holds whatever force the loop left, up to its breakaway: in one-
