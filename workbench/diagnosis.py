@@ -65,6 +65,8 @@ EDGE_S = 0.05
 #: is no measurement)
 MAXIMUM_FILLED_RUN = 2
 MAX_TERMS = 8
+#: a row is in motion (a move, not a stop's creep or overshoot) where |v| is beyond this many velocity floors
+MOVING_FLOORS = 5
 #: the Stribeck velocity is searched up to this share of the median speed of motion
 STRIBECK_SPEED_SHARE = 0.25
 #: a Stribeck velocity is searched only where the hump, seen as the force is, keeps this share of its RMS away from
@@ -505,7 +507,7 @@ class _Rows:
     cutoff_hz: float
     #: at rest (|v| below the velocity floor), the direction of the last motion, else 0
     held_direction: np.ndarray | None = None
-    #: the same, of the last move (|v| beyond 5 floors), not of a stop's overshoot back
+    #: the same, of the last move (|v| beyond :data:`MOVING_FLOORS` floors), not of a stop's overshoot back
     held_move_direction: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
@@ -526,7 +528,7 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     v = cat("v")
     floor = 0.005 * float(np.percentile(np.abs(v), 99))
     held = np.concatenate([_held_direction(p.v, floor) for p in parts])
-    held_move = np.concatenate([_held_direction(p.v, floor, 5 * floor) for p in parts])
+    held_move = np.concatenate([_held_direction(p.v, floor, MOVING_FLOORS * floor) for p in parts])
     near = np.concatenate([_near_rest(p.v, floor, p.rate_hz, cutoff_hz) for p in parts])
     seen = np.concatenate([p.full_rate.as_the_force(_sign(p.full_rate.v, p.full_rate.floor)) for p in parts])
     return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held, near_rest=near,
@@ -569,7 +571,7 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
     """The period (m) of the strongest sinusoid of ``residual`` against position (least-squares spectrum
     over moving samples), or None. Periods the filter does not pass (gain ½) on at least a third of the moving
     samples are skipped: such a ripple is seen only at the slowest rows, where anything else near rest fits it."""
-    moving = mask & (np.abs(rows.v) > 5 * rows.velocity_floor)
+    moving = mask & (np.abs(rows.v) > MOVING_FLOORS * rows.velocity_floor)
     if np.count_nonzero(moving) < 50:
         return None
     x, r = rows.x[moving], residual[moving] - residual[moving].mean()
@@ -640,7 +642,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         # a Stribeck effect lives at low speed: vs is searched below STRIBECK_SPEED_SHARE of the median speed of
         # motion (a friction-speed curve bent at operating speeds is outside the catalogue: it stays unexplained)
         moving = np.abs(rows.v[train & real])
-        moving = moving[moving > 5 * floor]
+        moving = moving[moving > MOVING_FLOORS * floor]
         best = None
         if moving.size > 20:
             top = STRIBECK_SPEED_SHARE * float(np.median(moving))
@@ -649,6 +651,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             grid = np.geomspace(max(3 * floor, 1e-6), max(top, 4 * floor), 16)
             ratio = grid[1] / grid[0]
             highest = 0.0  # the largest vs tried
+            design_train, residual_train = design[train], residual[train]
             for _ in range(2):  # the grid, then a finer one around its best point
                 for vs in grid:
                     hump, seen = _hump(rows, vs)
@@ -659,8 +662,8 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                     # fitted with the design beside it (the Coulomb level, the refitted mass and viscous friction),
                     # through its part apart from the design: fitted alone to the residual, the hump's share those
                     # had already taken was lost, and a narrower hump won (vs 26 % low, Fs 7 % high by hand)
-                    _, apart = _fit(design[train], column[train])
-                    c, r = _fit(apart, residual[train])
+                    _, apart = _fit(design_train, column[train])
+                    c, r = _fit(apart, residual_train)
                     ssr = float(r @ r)
                     # only a hump above the sliding level (Fs > Fc) is physical: a dip near rest is the filter's
                     # smoothing of a reversal, not friction
@@ -857,7 +860,7 @@ def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.
     index = np.flatnonzero(mask)
     # from the first motion on: before it no force the motion needs has acted yet, so a step there is the
     # motion's own (a friction, or a load the static friction held at the start), not one in time
-    moving = np.flatnonzero(np.abs(rows.v[index]) > 5 * rows.velocity_floor)
+    moving = np.flatnonzero(np.abs(rows.v[index]) > MOVING_FLOORS * rows.velocity_floor)
     index = index[moving[0]:] if moving.size else index[:0]
     found = _change_point(rows.t[index], rows.v[index], residual[index], rows.velocity_floor)
     if found is None:
