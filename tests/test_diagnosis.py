@@ -247,7 +247,9 @@ def test_foreign_load_on_a_sine_away_from_zero_is_not_taken_for_a_spring():
     position = np.round((x + 1e-6 * rng.standard_normal(t.size)) / 1e-6) * 1e-6
     report = diagnose(_recording(position, force, rate)).report
     effects = {e["id"]: e for e in report["effects"]}
-    assert [a["ids"] for a in report["ambiguous"]] == [["position_spring", "moving_mass"]]
+    # on one sine no lag is told from the viscous friction either
+    assert [a["ids"] for a in report["ambiguous"]] == [["command_delay", "force_lag", "viscous_friction"],
+                                                       ["position_spring", "moving_mass"]]
     assert set(effects) == {"load_force"}
     assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(0.3, rel=0.05)
 
@@ -344,6 +346,29 @@ def test_a_small_stribeck_hump_names_the_friction_stribeck():
     assert set(effects) == {"stribeck_friction"}
     assert effects["stribeck_friction"]["Fc_N"] == pytest.approx(0.13, rel=0.1)
     assert effects["stribeck_friction"]["Fs_N"] == pytest.approx(0.234, rel=0.1)
+
+
+def test_on_a_sine_the_lag_the_noise_makes_up_is_not_fitted_and_the_stribeck_hump_keeps_its_size():
+    """On a single-frequency sine the jerk is −ω² v: its part apart from the acceleration and velocity is about the
+    position noise's, and the lag fitted to it was the loop's answer to that noise (2.2 ms for 0.7 ms), which took
+    a share of the Stribeck hump (vs 1.54×, Fs 26 % low). The lag is not fitted there (the hold's half sample is
+    kept), and that is said."""
+    from workbench.generic_axis import GenericAxis, GenericExperiment, GenericSettings, simulate_generic
+    axis = GenericAxis(mass_kg=9.7, viscous_N_s_per_m=6.7, command_gain=2.94, force_lag_s=0.0002, rate_hz=1000.0,
+                       controller="pid", encoder_resolution_m=0.5e-6, position_noise_m=0.3e-6)
+    friction = Effect("stribeck_friction", {"Fc_N": 0.18, "Fs_N": 0.396, "vs_m_s": 0.0057})
+    run = simulate_generic(axis, GenericSettings(experiment="sine", duration_s=15.0, seed=3, effects=(friction,),
+                                                 experiment_settings=GenericExperiment(distance_m=0.02)))
+    report = diagnose(run).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    found = {key: value * axis.command_gain if key.endswith("_N") else value
+             for key, value in effects["stribeck_friction"].items()}
+    assert found["Fc_N"] == pytest.approx(0.18, rel=0.1)
+    assert found["Fs_N"] == pytest.approx(0.396, rel=0.1)
+    assert found["vs_m_s"] == pytest.approx(0.0057, rel=0.2)
+    assert report["nominal"]["lag_s"] is None
+    assert any("viscous_friction" in entry["ids"] and "command_delay" in entry["ids"] for entry in report["ambiguous"])
 
 
 def test_the_force_held_at_rest_under_pid_is_no_stribeck_hump():

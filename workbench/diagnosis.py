@@ -58,6 +58,12 @@ TARGET_RATE_HZ = 100.0
 NOISE_FORCE_SHARE = 0.01
 #: the lowest filter cutoff the noise may call for, Hz
 MINIMUM_CUTOFF_HZ = 5.0
+#: without --sim, on a single-frequency sine (the jerk is −ω² v) the nominal lag (the jerk column) is fitted only
+#: where the jerk's part apart from the acceleration and velocity is at least this many times the RMS of the position
+#: noise's jerk: below, the lag's coefficient is the loop's answer to that noise, and a lag of 2.2 ms for 0.7 ms
+#: took a Stribeck hump's share (vs 1.5×, Fs 26 % low). On the blind cases' sines the ratio is 0.2–2; on other motion
+#: the lag is fitted whatever the ratio (multisines and triangles at 250 Hz show 1.4–3.8 and keep their lag better)
+LAG_NOISE_RATIO = 4.0
 #: samples trimmed at each end (filter transients), in s
 EDGE_S = 0.05
 #: a hole in the time stamps (samples lost in capture) is filled by linear interpolation; where it fills more
@@ -1032,6 +1038,12 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         known = np.zeros(rows.t.size)
         base = np.column_stack([rows.a, rows.v, rows.jerk])
         base_names = ["mass", "viscous", "lag"]
+        if _single_sine(rows, train & is_real) and not _lag_seen(rows, train & is_real, samples.noise_psd,
+                                                                    real.cutoff_hz, 1.0 / real.period_s):
+            # the hold's half sample, there on any sampled loop, stays in the mass's column (a drive's own lag beyond
+            # it then acts as viscous friction, and on a Stribeck hump: by hand 1 ms more made Fs 35 % high)
+            base = np.column_stack([rows.a + 0.5 * real.period_s * rows.jerk, rows.v])
+            base_names = ["mass", "viscous"]
     target = rows.force - known
     base_fit, _ = _fit(base[train], target[train])
     mass_estimate = nominal_info["mass"] if nominal_info is not None else float(base_fit[0])
@@ -1284,10 +1296,10 @@ def _nominal_report(info, coefficients, covariance, names, data, paired=False) -
                   "force_gain": info["gain"], "lag_s": None,
                   "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}
         return report, {"moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"]}
-    lag_index = names.index("lag")
+    lag_index = names.index("lag") if "lag" in names else None
     if info is None:
         mass, viscous = float(coefficients[0]), float(coefficients[1])
-        lag = float(coefficients[lag_index] / mass)
+        lag = float(coefficients[lag_index] / mass) if lag_index is not None else None
         report = {"source": "refitted (mass and viscous friction in the units of the force command)",
                   "moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous, "lag_s": lag,
                   "ci95": {"moving_mass_kg": [mass - 1.96 * errors[0], mass + 1.96 * errors[0]],
@@ -1645,11 +1657,35 @@ def _ripples_the_simulation_shows(rows, target, base, accepted, on, sim_design, 
     return out
 
 
+def _single_sine(rows: _Rows, on: np.ndarray) -> bool:
+    """Whether the position on the rows ``on`` is at least :data:`COLLINEAR_SHARE` collinear with the acceleration
+    and velocity (a single-frequency sine: x − x̄ = −a/ω², so the jerk is −ω² v)."""
+    slope = rows.x[on] - np.mean(rows.x[on])
+    _, apart = _fit(np.column_stack([rows.a[on], rows.v[on]]), slope)
+    return float(apart @ apart) <= (1.0 - COLLINEAR_SHARE) * float(slope @ slope)
+
+
+def _lag_seen(rows: _Rows, on: np.ndarray, noise_psd: float, cutoff_hz: float, rate_hz: float) -> bool:
+    """Whether the jerk's part apart from the acceleration and velocity on the rows ``on`` is at least
+    :data:`LAG_NOISE_RATIO` times the RMS jerk of white position noise of density ``noise_psd`` (m²/Hz) through
+    the filter at ``cutoff_hz`` (the recording's rate ``rate_hz``): the nominal lag is then told by the data."""
+    _, apart = _fit(np.column_stack([rows.a[on], rows.v[on]]), rows.jerk[on])
+    noise = math.sqrt(_filtered_noise_power(noise_psd, lambda omega: omega**6, cutoff_hz, rate_hz))
+    return _rms(apart) >= LAG_NOISE_RATIO * noise
+
+
 def _lag_or_delay(nominal: dict, period_s: float) -> list:
     """On a foreign axis the nominal lag (the jerk column over the mass) holds a command delay and the drive's
     own force lag alike: below the diagnosis's cut-off a first-order lag and a delay act the same. Beyond the
     hold's half sample plus one sample it is reported here, as ambiguous, and stays nominal."""
     mass, lag = nominal["moving_mass_kg"], nominal["lag_s"]
+    if lag is None:
+        return [{"ids": ["command_delay", "force_lag", "viscous_friction"], "chosen_for_fit": "viscous_friction",
+                 "explanation": "the jerk is collinear with the velocity on this motion (a single-frequency sine: "
+                                "−ω² v) to within the position noise's jerk, so no lag is fitted (the hold's half sample "
+                                "is kept): any further delay of the command or lag of the drive acts as viscous "
+                                "friction here, and the refitted viscous friction holds it; a recording with other "
+                                "motion is needed"}]
     if not (mass > 0 and lag > 1.5 * period_s):
         return []
     return [{"ids": ["command_delay", "force_lag"], "chosen_for_fit": "force_lag", "lag_s": lag,
