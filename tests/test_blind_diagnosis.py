@@ -81,12 +81,14 @@ def _canonical(truth):
 
 def _summary(results):
     counted = found = ambiguous = 0
+    covered = intervals = 0  # checked parameters whose truth lies within the reported 95 % interval
     null_cases = null_false = other_false = 0
     parameter_checks = parameter_failures = 0
     lines = [f"{'case':58s} {'truth (share %)':44s} reported / parameter errors (× tolerance)"]
     per_effect = {}
     for case, report in results:
         reported = {entry["id"]: entry.get("parameters", {}) for entry in report.get("effects", [])}
+        reported_ci = {entry["id"]: entry.get("ci95", {}) for entry in report.get("effects", [])}
         true_names = {effect.name for effect in case.truth}
         named_ambiguous = {name for entry in report.get("ambiguous", []) for name in entry["ids"]}
         if case.null:
@@ -111,6 +113,10 @@ def _summary(results):
                     parameter_failures += failed
                     stats[3] += failed
                     notes.append(f"{key} {error:.2f}")
+                    if key in reported_ci[effect.name]:
+                        low, high = reported_ci[effect.name][key]
+                        intervals += 1
+                        covered += bool(low <= effect.command_units[key] <= high)
             elif effect.name in named_ambiguous:  # still a miss: the report says the data cannot tell it
                 ambiguous += 1
                 notes.append(f"{effect.name} ambiguous")
@@ -125,7 +131,8 @@ def _summary(results):
                  f"null cases with a catalogue effect reported: {null_false}/{null_cases}; "
                  f"effects reported beside the truth in effect cases: {other_false}; "
                  f"parameters within tolerance: {parameter_checks - parameter_failures}/{parameter_checks}; "
-                 f"misses reported as ambiguous: {ambiguous}/{counted - found}")
+                 f"misses reported as ambiguous: {ambiguous}/{counted - found}; "
+                 f"truth within the reported 95 % interval: {covered}/{intervals}")
     return "\n".join(lines), recall, null_false, null_cases, parameter_failures, counted
 
 

@@ -424,6 +424,29 @@ def test_the_stribeck_velocity_is_searched_with_the_model_beside_the_hump(vs):
     assert found["Fs_N"] == pytest.approx(fs, rel=0.02)
 
 
+@pytest.mark.parametrize("effect, truth", [
+    ("stribeck_friction", {"Fc_N": 0.1, "Fs_N": 0.16, "vs_m_s": 0.008}),
+    ("step_disturbance", {"F_N": 0.05, "t_s": 6.3}),
+    ("force_ripple", {"period_m": 0.004, "amplitude_N": 0.05})])
+def test_a_searched_shape_has_its_profile_interval_and_the_levels_are_known_no_better(effect, truth):
+    """vs, a ripple's period and a step's time are searched, not fitted by least squares: their 95 % interval is the
+    profile likelihood's (with the correlated residual's effective sample size), and the other parameters'
+    intervals hold those at its ends. On ten noise draws each interval holds the truth at least nine times; before,
+    the shapes had no interval and a Stribeck Fs, known only given vs, held it 7 times in 10."""
+    t, x = _two_sines()
+    v = np.gradient(x, t)
+    extra = {"stribeck_friction": (0.1 + 0.06 * np.exp(-(v / 0.008) ** 2)) * np.sign(v),
+             "step_disturbance": -0.05 * (t >= 6.3),
+             "force_ripple": -0.05 * np.sin(2 * np.pi * x / 0.004 + 0.3)}[effect]
+    held = dict.fromkeys(truth, 0)
+    for seed in range(10):
+        (entry,) = [e for e in diagnose(_by_hand(x, extra, seed=seed)).report["effects"] if e["id"] == effect]
+        for key, true in truth.items():
+            low, high = entry["ci95"][key]
+            held[key] += low <= true <= high
+    assert all(count >= 9 for count in held.values()), held
+
+
 @pytest.mark.parametrize("share, at_top", [(0.1, False), (1.0, True)])
 def test_a_stribeck_velocity_at_the_top_of_its_search_is_said(share, at_top):
     """vs is searched as a low-speed effect, up to a step beyond a quarter of the median speed. A hump as wide as

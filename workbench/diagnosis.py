@@ -491,6 +491,10 @@ class Term:
     #: (N, 2) a function of speed's one column split into the rows slowing towards rest and those speeding up
     #: from it: the friction acts alike on both, the breakaway after a stick (a transient) only on the second
     speeding_split: np.ndarray | None = None
+    #: the shape parameter's values (of the one key of ``shape``) its profile interval is sought on, and the
+    #: term's columns at any of them (value -> (N, k)): the shape is searched, so its interval is the profile's
+    shape_grid: np.ndarray | None = None
+    reshaped: object = None
 
 
 def _sign(v: np.ndarray, floor: float) -> np.ndarray:
@@ -693,7 +697,9 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
             terms.append(Term("stribeck_friction", column, parameters,
                               f"velocity: low speeds, |v| below about {3 * vs:.3g} m/s", explanation, {"vs_m_s": vs},
                               completes="coulomb_friction",
-                              speeding_split=np.column_stack([column * ~speeding, column * speeding])))
+                              speeding_split=np.column_stack([column * ~speeding, column * speeding]),
+                              shape_grid=vs * np.geomspace(0.25, 4.0, 49),
+                              reshaped=lambda value: (_hump(rows, value)[0] * on)[:, None]))
     if "load_force" not in names and "position_spring" not in names:
         terms.append(Term("load_force", single["load_force"][:, None], lambda c, _: {"F_N": c[0]},
                           "everywhere: a constant offset of the force command",
@@ -768,6 +774,8 @@ def _ripple_columns(x: np.ndarray, v: np.ndarray, period: float, cutoff_hz: floa
 
 def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
     columns = -_ripple_columns(rows.x, rows.v, period, rows.cutoff_hz) * on[:, None]
+    # its profile is sought within the spectrum's resolution, twice the period over the travel (at least 2 %)
+    reach = max(0.02, 2 * period / max(float(np.ptp(rows.x[on > 0])), period))
 
     def parameters(c, _):
         return {"period_m": period, "amplitude_N": float(math.hypot(c[0], c[1])),
@@ -775,7 +783,9 @@ def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
     return Term("force_ripple", columns, parameters,
                 f"position: period {period * 1e3:.4g} mm (spatial spectrum of the residual, refined by least squares)",
                 "a force that repeats with position (cogging, magnet or screw pitch, a look-up table's error)",
-                {"period_m": period})
+                {"period_m": period},
+                shape_grid=period * (1 + reach * np.linspace(-1, 1, 81)),
+                reshaped=lambda value: -_ripple_columns(rows.x, rows.v, value, rows.cutoff_hz) * on[:, None])
 
 
 def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarray, train: np.ndarray,
@@ -875,7 +885,8 @@ def _step_candidate(rows: _Rows, residual: np.ndarray, mask: np.ndarray, on: np.
     column = (-(rows.t >= t_s).astype(float)) * on
     return Term("step_disturbance", column[:, None], lambda c, _: {"F_N": c[0], "t_s": t_s},
                 f"time: from t = {t_s:.3f} s", "a force that switches on at one instant (a load picked up, a collision)",
-                {"t_s": t_s})
+                {"t_s": t_s}, shape_grid=np.r_[t_s + np.linspace(-1.0, 1.0, 201), np.linspace(*rows.t[index][[0, -1]], 101)],
+                reshaped=lambda value: (-(rows.t >= value).astype(float) * on)[:, None])
 
 
 # --- the diagnosis -----------------------------------------------------------------------------------------
@@ -1182,6 +1193,25 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         values, errors = _delta(function, all_coefficients[used], covariance[np.ix_(used, used)])
         ci = {k: [values[k] - 1.96 * errors[k], values[k] + 1.96 * errors[k]] for k in values
               if errors[k] > 0 and k not in term.shape}
+        if term.reshaped is not None:
+            # the shape was searched: its interval is the profile's, and the other parameters' intervals hold
+            # those at its ends (beside a shape, the levels are known no better than the shape)
+            own = np.arange(start, stop)
+            levelled_step = term.id == "step_disturbance" and not {"load_force", "position_spring"} & set(ids)
+            fitted = np.column_stack([design_fit, -recording_rows]) if levelled_step else design_fit
+            key = next(iter(term.shape))
+            ends = _shape_interval(term, fitted, own, target, selection)
+            ci[key] = [min(ends), max(ends)]
+            for end in ends:
+                moved = fitted.copy()
+                moved[:, own] = term.reshaped(end)
+                c_end, r_end = _fit(moved[selection], target[selection])
+                cov_end = _hac_covariance(moved[selection], r_end)
+                at_end, errors_end = _delta(function, c_end[used], cov_end[np.ix_(used, used)])
+                for k in ci:
+                    if k != key and errors_end[k] > 0:
+                        ci[k] = [min(ci[k][0], at_end[k] - 1.96 * errors_end[k]),
+                                 max(ci[k][1], at_end[k] + 1.96 * errors_end[k])]
         contribution = design[selection][:, whole] @ all_coefficients[whole]
         entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
@@ -1523,6 +1553,31 @@ def _physical(term: Term, coefficients: np.ndarray) -> bool:
     if term.id == "command_delay":
         return coefficients[0] > 0
     return True
+
+
+def _shape_interval(term: Term, design: np.ndarray, own: np.ndarray, target: np.ndarray, rows: np.ndarray) -> tuple:
+    """``(low, high)``: the 95 % profile interval of ``term``'s shape parameter, the term's columns ``own`` of
+    ``design`` made at each value of its grid and the design refitted on ``rows``: the values whose error stays
+    within exp(χ²₁(0.95) / n_eff) of the least (the likelihood ratio with the effective sample size of the
+    correlated residual), out to the first grid value beyond (or the grid's end)."""
+    value = next(iter(term.shape.values()))
+    grid = np.unique(np.r_[term.shape_grid, value])
+    y = target[rows]
+    errors = np.empty(grid.size)
+    for i, candidate in enumerate(grid):
+        trial = design.copy()
+        trial[:, own] = term.reshaped(candidate)
+        _, r = _fit(trial[rows], y)
+        errors[i] = float(r @ r)
+    _, residual = _fit(design[rows], y)
+    best = int(np.argmin(errors))
+    within = errors <= errors[best] * math.exp(stats.chi2.ppf(0.95, 1) / _effective_samples(residual))
+    low, high = best, best
+    while low > 0 and within[low - 1]:
+        low -= 1
+    while high < grid.size - 1 and within[high + 1]:
+        high += 1
+    return float(grid[max(low - 1, 0)]), float(grid[min(high + 1, grid.size - 1)])
 
 
 def _ambiguities(rows, target, base, accepted, train, real, with_sim, mass_column) -> list:
