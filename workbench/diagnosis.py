@@ -3,8 +3,9 @@
 The method (docs/diagnosis.md) is inverse dynamics on filtered, decimated data: the force command of
 one axis is written as ``F = M·a + B·v + c_lag·jerk + Σ terms`` with every term linear in its
 coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocity, a step time — are
-searched on a grid or by a spectrum, beside the other terms, and then held; the friction, a function of the velocity that steps at a
-reversal, is evaluated at the original rate and filtered as the force is, away from rests). Candidates of the effect catalogue
+searched on a grid or by a spectrum, beside the other terms, and then held, with a profile-likelihood interval; the friction, a
+function of the velocity that steps at a reversal, is evaluated at the original rate and filtered as the force is, away from
+rests; on one sine, where the noise would make it up, the lag is not fitted). Candidates of the effect catalogue
 (:mod:`workbench.effects`) are added by forward selection, and dropped again when a later term makes them
 redundant; a term is accepted only when it lowers the held-out error (time blocks of the recording held out
 in turn, or another recording), passes an information criterion (BIC's penalty with the effective number of
