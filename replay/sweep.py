@@ -504,7 +504,10 @@ def _run_on_dask(scheduler, datas, tasks, finished, *, start=lambda: None) -> No
     start()
     try:
         tag = uuid.uuid4().hex
-        scattered = [client.scatter(data) for data in datas]
+        # random keys: with hashed ones the same data scattered by a second client took the first client's key,
+        # and once (a CI run, 2026-12-24) the second client's tasks then waited for ever, as if the key were
+        # released under them
+        scattered = [client.scatter(data, hash=False) for data in datas]
         futures = [client.submit(_run_indexed, scattered[task.order], task, index, key=f"sweep-{tag}-{index}", pure=False)
                    for index, task in enumerate(tasks)]
         for future in as_completed(futures):
