@@ -1713,12 +1713,18 @@ def _ripples_the_simulation_shows(rows, target, base, accepted, on, sim_design, 
     return out
 
 
+def _position_on_acceleration(rows: _Rows, on: np.ndarray) -> tuple:
+    """``(coefficients (2,), share)``: the position about its mean on the rows ``on`` fitted to the acceleration and
+    velocity, and the share of its sum of squares they explain (1 on a single-frequency sine: x − x̄ = −a/ω²)."""
+    slope = rows.x[on] - np.mean(rows.x[on])
+    c, apart = _fit(np.column_stack([rows.a[on], rows.v[on]]), slope)
+    return c, 1.0 - float(apart @ apart) / float(slope @ slope)
+
+
 def _single_sine(rows: _Rows, on: np.ndarray) -> bool:
     """Whether the position on the rows ``on`` is at least :data:`COLLINEAR_SHARE` collinear with the acceleration
-    and velocity (a single-frequency sine: x − x̄ = −a/ω², so the jerk is −ω² v)."""
-    slope = rows.x[on] - np.mean(rows.x[on])
-    _, apart = _fit(np.column_stack([rows.a[on], rows.v[on]]), slope)
-    return float(apart @ apart) <= (1.0 - COLLINEAR_SHARE) * float(slope @ slope)
+    and velocity (a single-frequency sine, on which the jerk is −ω² v)."""
+    return _position_on_acceleration(rows, on)[1] >= COLLINEAR_SHARE
 
 
 def _lag_seen(rows: _Rows, on: np.ndarray, noise_psd: float, cutoff_hz: float, rate_hz: float) -> bool:
@@ -1755,10 +1761,7 @@ def _spring_or_mass(rows: _Rows, on: np.ndarray, mass: float) -> list:
     collinear with the acceleration (a single-frequency sine: x − x̄ = −a/ω²); on the rows ``on`` beyond
     :data:`COLLINEAR_SHARE` that is reported here, as ambiguous (candidates so collinear are refused), with the
     mass a spring acts as. Only a refitted mass ≤ 0 bounds the spring, from below."""
-    slope = rows.x[on] - np.mean(rows.x[on])
-    nominal = np.column_stack([rows.a[on], rows.v[on]])
-    c, apart = _fit(nominal, slope)
-    share = 1.0 - float(apart @ apart) / float(slope @ slope)
+    c, share = _position_on_acceleration(rows, on)
     if share < COLLINEAR_SHARE or not c[0] < 0:
         return []
     bound = f"; the refitted mass is ≤ 0, so a spring of at least {mass / c[0]:.3g} N/m is present" if mass <= 0 else ""
