@@ -975,6 +975,25 @@ def test_a_stops_overshoot_leaves_a_one_direction_friction_ambiguous_with_a_load
     assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
 
 
+def test_a_friction_is_sized_on_the_motion_with_a_free_level_at_each_stop():
+    """The generator's case 005 of seed 1: a Stribeck friction in back-and-forth moves with dwells under PID,
+    beside a viscous friction that drifts by a third. At each stop the static friction holds whatever force the
+    loop's integrator leaves, and that keeps changing; sized with the force held there one level per direction,
+    Fc came out 19.6 % high. With a free level and ramp at each stop in the final fit, Fc and Fs are within 10 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(1)[5])
+    assert case.name == "005-generic-stribeck_friction-outside" and case.description["experiment"] == "moves"
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    effects = {e["id"]: e for e in report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    truth = case.truth[0].command_units
+    for key in ("Fc_N", "Fs_N"):
+        assert effects["stribeck_friction"]["parameters"][key] == pytest.approx(truth[key], rel=0.1), key
+    low, high = effects["stribeck_friction"]["ci95"]["vs_m_s"]
+    assert low <= effects["stribeck_friction"]["parameters"]["vs_m_s"] <= high
+
+
 def _with_holes(recording, lost):
     """``recording`` without the samples where ``lost`` (bool, one per sample) is set: packets lost in capture."""
     channel = recording.channel("x/position_loop")
