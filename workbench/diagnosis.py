@@ -1164,6 +1164,14 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         ambiguous += _ripples_the_simulation_shows(rows, target, base, accepted, selection & is_real, sim_design,
                                                    sim_rows, ambiguous)
 
+    # a load that the ambiguity puts in the stead of an accepted friction is that friction's level, not a second
+    # constant beside it: the friction holds it alone
+    ids = {t.id for t in accepted}
+    for group in ambiguous:
+        if group["ids"] == ["load_force", "coulomb_friction"] and "coulomb_friction" in ids and "load_force" in ids:
+            accepted = [t for t in accepted if t.id != "load_force"]
+            group["chosen_for_fit"] = "coulomb_friction"
+
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
     train_coefficients, _ = _fit(design[train], target[train])
