@@ -522,8 +522,8 @@ class _Rows:
     held_direction: np.ndarray | None = None
     #: the same, of the last move (|v| beyond :data:`MOVING_FLOORS` floors), not of a stop's overshoot back
     held_move_direction: np.ndarray | None = None
-    #: (N, stops) the indicator of each stop (|v| below the velocity floor for the filter's reach)
-    stops: np.ndarray | None = None
+    #: (N,) int: 1, 2, … on the rows of each stop (|v| below the velocity floor for the filter's reach), 0 elsewhere
+    stop_label: np.ndarray | None = None
     #: with --sim, the simulation model's force command on every row (N), which a force gain scales
     force_nominal: np.ndarray | None = None
     #: with --sim, the simulation model's moving mass (kg): the unit of a mass change's coefficient, which must stay > −1
@@ -545,20 +545,19 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     held = np.concatenate([_held_direction(p.v, floor) for p in parts])
     held_move = np.concatenate([_held_direction(p.v, floor, MOVING_FLOORS * floor) for p in parts])
     near = np.concatenate([_near_rest(p.v, floor, p.rate_hz, cutoff_hz) for p in parts])
-    labels = [_stop_labels(p.v, floor, p.rate_hz, cutoff_hz) for p in parts]
-    offsets = np.cumsum([0] + [int(label.max()) for label in labels[:-1]])
-    label = np.concatenate([np.where(lab > 0, lab + offset, 0) for lab, offset in zip(labels, offsets)])
-    stops = (label[:, None] == np.arange(1, int(label.max()) + 1)[None, :]).astype(float)
+    labels = [_stop_labels(p.v, floor, _filter_reach(p.rate_hz, cutoff_hz)) for p in parts]
+    offsets = np.cumsum([0] + [int(label.max()) for label in labels[:-1]])  # each part's stops numbered on
+    stop_label = np.concatenate([np.where(label > 0, label + offset, 0) for label, offset in zip(labels, offsets)])
     seen = np.concatenate([p.full_rate.as_the_force(_sign(p.full_rate.v, p.full_rate.floor)) for p in parts])
     return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held, near_rest=near,
                  coulomb_sign=np.where(near, _sign(v, floor), seen), full_rates=tuple(p.full_rate for p in parts),
-                 held_move_direction=held_move, stops=stops)
+                 held_move_direction=held_move, stop_label=stop_label)
 
 
 def _near_rest(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) -> np.ndarray:
     """(N,) the rows (at ``rate_hz``) within the filter's reach, 2 / ``cutoff_hz`` s, of a rest: |v| below
     ``floor`` (m/s) for that long."""
-    reach = max(1, int(round(2.0 * rate_hz / cutoff_hz)))
+    reach = _filter_reach(rate_hz, cutoff_hz)
     still = (np.abs(v) < floor).astype(float)
     rest = np.convolve(still, np.ones(reach), "same") >= reach - 0.5
     return np.convolve(rest.astype(float), np.ones(2 * reach + 1), "same") > 0
@@ -586,10 +585,14 @@ def _held_direction(v: np.ndarray, floor: float, beyond: float | None = None) ->
     return np.where(moving, 0.0, direction)
 
 
-def _stop_labels(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) -> np.ndarray:
-    """(N,) int: 1, 2, … on the rows of each stop (|v| below ``floor``, m/s, for at least the filter's reach,
-    2 / ``cutoff_hz`` s, at ``rate_hz``), 0 elsewhere."""
-    reach = max(1, int(round(2.0 * rate_hz / cutoff_hz)))
+def _filter_reach(rate_hz: float, cutoff_hz: float) -> int:
+    """The filter's reach, 2 / ``cutoff_hz`` s, in samples at ``rate_hz`` (at least one)."""
+    return max(1, int(round(2.0 * rate_hz / cutoff_hz)))
+
+
+def _stop_labels(v: np.ndarray, floor: float, reach: int) -> np.ndarray:
+    """(N,) int: 1, 2, … on the rows of each stop (|v| below ``floor``, m/s, for at least ``reach`` samples),
+    0 elsewhere."""
     still = np.r_[False, np.abs(v) < floor, False]
     edges = np.flatnonzero(np.diff(still.astype(int)))
     labels = np.zeros(v.size, int)
@@ -601,8 +604,8 @@ def _stop_labels(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) 
 def _stop_levels(rows: _Rows, on: np.ndarray) -> np.ndarray:
     """(N, 2 stops) a free level and a free ramp in time at each stop on the rows ``on`` (at rest the static
     friction holds whatever force the loop's integrator leaves, and that keeps changing)."""
-    stops = rows.stops * on[:, None]
-    stops = stops[:, np.any(stops != 0, axis=0)]
+    label = np.where(on != 0, rows.stop_label, 0)
+    stops = (label[:, None] == np.unique(label[label > 0])[None, :]) * on[:, None]
     centre = (rows.t @ stops) / np.maximum(stops.sum(axis=0), 1.0)
     return np.column_stack([stops, stops * (rows.t[:, None] - centre[None, :])])
 
@@ -1547,9 +1550,7 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
     if _rms(trial[train][:, sized] @ c[sized]) < threshold:
         return None
     # columns the design already holds (a spring's slope on a sine is the refitted mass) cannot be told from it
-    own = trial[train][:, tested]
-    _, apart = _fit(design[train], own)
-    if float(np.sum(apart**2)) <= (1 - COLLINEAR_SHARE) * float(np.sum(own**2)):
+    if not _kept_apart(design[train], trial[train][:, tested], COLLINEAR_SHARE):
         return None
     cov = _hac_covariance(trial[train], r)[np.ix_(tested, tested)]
     try:
@@ -1578,6 +1579,13 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
     return score, trial, c, r
 
 
+def _kept_apart(others: np.ndarray, own: np.ndarray, share: float) -> bool:
+    """Whether the columns ``own`` keep more than 1 − ``share`` of their square sum apart from (not fitted by) the
+    columns ``others``."""
+    _, apart = _fit(others, own)
+    return float(np.sum(apart**2)) > (1 - share) * float(np.sum(own**2))
+
+
 def _all_apart(design: np.ndarray, accepted: list, offset: int, shares: list) -> bool:
     """Whether every accepted term's tested columns keep more than 1 − its share in ``shares`` of their square sum
     apart from the other columns of ``design`` (the base of ``offset`` columns, the terms' columns in order, more)."""
@@ -1585,10 +1593,7 @@ def _all_apart(design: np.ndarray, accepted: list, offset: int, shares: list) ->
     for term, share in zip(accepted, shares):
         k = term.columns.shape[1]
         tested = start + np.array(term.essential or range(k))
-        own = design[:, tested]
-        others = np.delete(design, np.arange(start, start + k), axis=1)
-        _, apart = _fit(others, own)
-        if float(np.sum(apart**2)) <= (1 - share) * float(np.sum(own**2)):
+        if not _kept_apart(np.delete(design, np.arange(start, start + k), axis=1), design[:, tested], share):
             return False
         start += k
     return True
