@@ -949,7 +949,7 @@ def test_a_force_that_comes_with_the_first_motion_is_no_step():
     """The generator's case 007 of seed 6: a Stribeck friction in one-direction motion under PID with feed-forward,
     from a rest where no force is held. The force the motion needs comes with the first motion and stays, held at
     every stop by the static friction: a step at the first motion fitted it, and a step of −0.32 at 0.22 s was
-    reported. Scanned from the first motion on, no step is; the force is a load or a friction, which one-direction
+    reported. Scanned from the first motion on, no step is; the level is a load or a friction's, which one-direction
     motion does not tell apart."""
     from workbench.concealed import blind, build_case, case_specs
 
@@ -957,7 +957,7 @@ def test_a_force_that_comes_with_the_first_motion_is_no_step():
     assert case.name == "007-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
     report = diagnose(blind(case.recording), axis=case.axis).report
     assert "step_disturbance" not in {e["id"] for e in report["effects"]}
-    assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
+    assert {"load_force", "coulomb_friction"} in [set(group["ids"]) for group in report["ambiguous"]]
 
 
 def test_a_stops_overshoot_leaves_a_one_direction_friction_ambiguous_with_a_load():
@@ -965,14 +965,14 @@ def test_a_stops_overshoot_leaves_a_one_direction_friction_ambiguous_with_a_load
     that drifts, whose stops overshoot back past the velocity floor. Taken from that overshoot, the direction held
     at some stops was −1 among the +1, so the force held at rest no longer made up a constant with the sliding
     level, and the friction was named a load. Taken from the last move (beyond five floors), it does: the load
-    and a friction are reported ambiguous, as one-direction motion leaves them."""
+    and a friction's level are reported ambiguous, as one-direction motion leaves them."""
     from workbench.concealed import blind, build_case, case_specs
 
     case = build_case(case_specs(4)[5])
     assert case.name == "005-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
     report = diagnose(blind(case.recording), axis=case.axis).report
     assert "load_force" not in {e["id"] for e in report["effects"]}
-    assert ["load_force", "coulomb_friction"] in [group["ids"] for group in report["ambiguous"]]
+    assert {"load_force", "coulomb_friction"} in [set(group["ids"]) for group in report["ambiguous"]]
 
 
 def test_a_friction_is_sized_on_the_motion_with_a_free_level_at_each_stop():
@@ -1012,6 +1012,25 @@ def test_a_load_in_the_stead_of_a_one_direction_friction_is_left_to_the_friction
     groups = [group for group in result.report["ambiguous"] if group["ids"] == ["load_force", "coulomb_friction"]]
     assert len(groups) == 1 and groups[0]["chosen_for_fit"] == "coulomb_friction"
     assert "load_force" not in {e["id"] for e in result.model_effects}
+
+
+def test_a_load_with_a_stribeck_hump_beside_it_in_one_direction_motion_is_a_friction():
+    """The generator's case 007 of seed 6: a Stribeck friction (Fs 1.8 Fc) in one-direction moves, beside a lightly
+    damped mode. Its sliding level and a constant load are one constant there, so a load was chosen for the fit
+    and nothing was named. The hump near rest is friction, which a load does not make: tried in the load's
+    stead, the friction and its hump pass, and the level is still said to be ambiguous with a load."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(6)[7])
+    assert case.name == "007-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
+    result = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6)
+    effects = {e["id"]: e["parameters"] for e in result.report["effects"]}
+    assert set(effects) == {"stribeck_friction"}
+    truth = case.truth[0].command_units
+    for key in ("Fc_N", "Fs_N"):
+        assert effects["stribeck_friction"][key] == pytest.approx(truth[key], rel=0.1), key
+    assert any(set(group["ids"]) == {"load_force", "coulomb_friction"} for group in result.report["ambiguous"])
+    assert result.report["fit"]["augmented"]["test"] > result.report["fit"]["nominal"]["test"] + 15
 
 
 def _with_holes(recording, lost):

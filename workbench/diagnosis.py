@@ -1158,6 +1158,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             return _held_out_ssr(np.column_stack([base] + [t.columns for t in terms]), target, selection, folds)
         if {t.id for t in accepted} <= {t.id for t in more} or held_out(more) < held_out(accepted):
             accepted = more
+    accepted = _friction_in_the_load(rows, target, np.column_stack([base, ramps]), accepted, selection, folds,
+                                     is_real, threshold, with_sim=sim is not None, step_rows=recording_rows)
     # ambiguity between accepted terms and the candidates they can be mistaken for
     ambiguous = _ambiguities(rows, target, base, accepted, selection, is_real, sim is not None,
                              0 if nominal_info is None else None)
@@ -1458,6 +1460,30 @@ def _select(rows, target, base, train, folds, real, threshold, *, with_sim, only
         term = accepted.pop(failing)
         dropped.add(term.shape["period_m"] if term.id == "force_ripple" else term.id)
     return _load_into_spring(accepted, rows, train, real)
+
+
+def _friction_in_the_load(rows, target, base, accepted, selection, folds, real, threshold, *, with_sim,
+                          step_rows) -> list:
+    """``accepted`` with a load that cannot be told from a Coulomb friction (one constant in one-direction motion)
+    made that friction, where a Stribeck hump then passes the tests beside it: a force higher near rest than when
+    sliding is friction, which a constant load does not make. Else ``accepted`` as it is."""
+    ids = {t.id for t in accepted}
+    if "load_force" not in ids or ids & {"coulomb_friction", "stribeck_friction"}:
+        return accepted
+    pairs = _ambiguities(rows, target, base, accepted, selection, real, with_sim, None)
+    if not any(group["ids"] == ["load_force", "coulomb_friction"] for group in pairs):
+        return accepted
+    others = [t for t in accepted if t.id != "load_force"]
+    # at the stops the loop holds the force it pushed against the friction: the friction's column is the load's
+    # there (the held direction), and the sliding sign where the axis moves
+    column = np.where(rows.held_direction != 0, rows.held_direction, rows.coulomb_sign) * real
+    coulomb = Term("coulomb_friction", column[:, None], lambda c, _: {"Fc_N": c[0]},
+                   "velocity: a force opposing the motion, held by the loop at the stops",
+                   "a force of constant size opposing the motion (dry friction); in one-direction motion its level "
+                   "cannot be told from a constant load")
+    swapped = _select(rows, target, base, selection, folds, real, threshold, with_sim=with_sim,
+                      only=("stribeck_friction",), step_rows=step_rows, start=others + [coulomb])
+    return swapped if "stribeck_friction" in {t.id for t in swapped} else accepted
 
 
 def _shared_by_recording(shared: list, base: np.ndarray, target: np.ndarray, sim_rows: np.ndarray,
