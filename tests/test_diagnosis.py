@@ -687,6 +687,22 @@ def test_a_friction_beside_a_force_gain_is_reported_in_newtons_of_force():
     assert f"Fc_N = {effects['coulomb_friction']['Fc_N']!r}" in diagnosis.model_toml()
 
 
+def test_against_the_simulation_a_friction_is_sized_away_from_the_rests():
+    """The generator's case 051 of seed 3: a table with a force gain of 1.15 and a Coulomb friction, on s-curves
+    with dwells, against --sim. At rest the static friction holds whatever force the loop leaves, and sized with
+    those rows too (most of this run's), Fc came out 14 % low and the gain 8 % low in gain − 1. Sized on the rows
+    away from the rests (beyond the filter's reach of one), both are within 10 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(3)[51])
+    truth = {effect.name: effect.parameters for effect in case.truth}
+    assert set(truth) == {"force_gain", "coulomb_friction"} and case.description["experiment"] == "s-curve"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert effects["force_gain"]["gain"] - 1 == pytest.approx(truth["force_gain"]["gain"] - 1, rel=0.1)
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(truth["coulomb_friction"]["Fc_N"], rel=0.1)
+
+
 def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
     """A spring whose rest position lies far outside the travel (0.5 m away, 20 mm travel) is mostly a constant
     force; the ambiguity check judges a term of several columns on its tested ones (the slope), the rest kept,

@@ -1193,8 +1193,14 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
         if _all_apart(levels[selection], accepted, base.shape[1], apart):
             design_fit = levels
-    c, all_residual = _fit(design_fit[selection], target[selection])
-    covariance = _hac_covariance(design_fit[selection], all_residual)[:design.shape[1], :design.shape[1]]
+    # against --sim, a friction's levels are sized away from the rests (beyond the filter's reach of one), where the
+    # static friction holds whatever force the loop leaves: with those rows, on the blind suite's table s-curves,
+    # the Coulomb frictions came out 10-14 % low (free levels at the stops, as above, moved them away)
+    sizing = selection
+    if sim is not None and {"coulomb_friction", "stribeck_friction"} & {t.id for t in accepted}:
+        sizing = selection & ~rows.near_rest
+    c, all_residual = _fit(design_fit[sizing], target[sizing])
+    covariance = _hac_covariance(design_fit[sizing], all_residual)[:design.shape[1], :design.shape[1]]
     all_coefficients = c[:design.shape[1]]
     parameter_residual = target - design @ all_coefficients
     split_points = np.cumsum([base.shape[1]] + [t.columns.shape[1] for t in accepted])
@@ -1205,8 +1211,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
         # too small to report (and in one-direction motion it would take a share of the Coulomb friction)
         position = ids.index("step_disturbance")
         step = np.arange(split_points[position], split_points[position + 1])
-        levelled = np.column_stack([design_fit, -recording_rows])[selection]
-        c, r = _fit(levelled, target[selection])
+        levelled = np.column_stack([design_fit, -recording_rows])[sizing]
+        c, r = _fit(levelled, target[sizing])
         all_coefficients[step] = c[step]
         covariance[np.ix_(step, step)] = _hac_covariance(levelled, r)[np.ix_(step, step)]
     blocks = np.split(all_coefficients, split_points[:-1])
@@ -1254,20 +1260,20 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             levelled_step = term.id == "step_disturbance" and not {"load_force", "position_spring"} & set(ids)
             fitted = np.column_stack([design_fit, -recording_rows]) if levelled_step else design_fit
             key = next(iter(term.shape))
-            ends = _shape_interval(term, fitted, own, target, selection)
+            ends = _shape_interval(term, fitted, own, target, sizing)
             # searched without the stops' levels, the shape's value can lie beside the profile's least with them
             ci[key] = [min(*ends, values[key]), max(*ends, values[key])]
             for end in ends:
                 moved = fitted.copy()
                 moved[:, own] = term.reshaped(end)
-                c_end, r_end = _fit(moved[selection], target[selection])
-                cov_end = _hac_covariance(moved[selection], r_end)
+                c_end, r_end = _fit(moved[sizing], target[sizing])
+                cov_end = _hac_covariance(moved[sizing], r_end)
                 at_end, errors_end = _delta(function, c_end[used], cov_end[np.ix_(used, used)])
                 for k in ci:
                     if k != key and errors_end[k] > 0:
                         ci[k] = [min(ci[k][0], at_end[k] - 1.96 * errors_end[k]),
                                  max(ci[k][1], at_end[k] + 1.96 * errors_end[k])]
-        contribution = design[selection][:, whole] @ all_coefficients[whole]
+        contribution = design[sizing][:, whole] @ all_coefficients[whole]
         entry = {"id": term.id, "parameters": values, "ci95": ci, "where": term.where,
                  "explanation": f"{term.explanation}; RMS {_rms(contribution):.3g} N "
                                 f"({100 * _rms(contribution) / force_rms:.3g} % of the RMS force command)",
