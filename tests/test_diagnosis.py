@@ -703,6 +703,41 @@ def test_against_the_simulation_a_friction_is_sized_away_from_the_rests():
     assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(truth["coulomb_friction"]["Fc_N"], rel=0.1)
 
 
+def test_against_the_simulation_a_term_too_small_once_sized_away_from_the_rests_is_no_finding():
+    """The generator's case 048 of seed 7: a table with a mass change and a Coulomb friction on s-curves with
+    dwells, against --sim. A step of the force was accepted on all the rows; sized away from the rests with the
+    friction, it moved 0.000137 N, against a Coulomb friction of 0.016 N, and was still reported. It is dropped
+    before the final fits: the two true effects alone, within 10 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(7)[48])
+    truth = {effect.name: effect.parameters for effect in case.truth}
+    assert set(truth) == {"mass_change", "coulomb_friction"} and case.description["experiment"] == "s-curve"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"mass_change", "coulomb_friction"}
+    assert effects["mass_change"]["dM_kg"] == pytest.approx(truth["mass_change"]["dM_kg"], rel=0.1)
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(truth["coulomb_friction"]["Fc_N"], rel=0.1)
+
+
+def test_a_coulomb_friction_is_sized_away_from_the_rests():
+    """The generator's case 085 of seed 2: a Coulomb friction in one-direction moves with dwells, beside a
+    friction that drifts. At the rests the static friction holds whatever force the loop leaves; sized with a
+    free level at each stop, the approach and the departure still in, Fc came out 5.7 % low with the truth
+    outside its interval. Sized on the rows away from the rests, within 1 % and inside it."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(2)[85])
+    assert case.name == "085-generic-coulomb_friction-outside" and case.description["experiment"] == "moves-one-way"
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    (effect,) = report["effects"]
+    truth = case.truth[0].command_units["Fc_N"]
+    assert effect["id"] == "coulomb_friction"
+    assert effect["parameters"]["Fc_N"] == pytest.approx(truth, rel=0.01)
+    low, high = effect["ci95"]["Fc_N"]
+    assert low <= truth <= high
+
+
 def test_a_spring_pulled_from_far_is_a_spring_not_a_load():
     """A spring whose rest position lies far outside the travel (0.5 m away, 20 mm travel) is mostly a constant
     force; the ambiguity check judges a term of several columns on its tested ones (the slope), the rest kept,

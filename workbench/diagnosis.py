@@ -5,9 +5,9 @@ one axis is written as ``F = M·a + B·v + c_lag·jerk + Σ terms`` with every t
 coefficients (nonlinear shape parameters — a ripple period, a Stribeck velocity, a step time — are
 searched on a grid or by a spectrum, beside the other terms, and then held, with a profile-likelihood interval; the friction, a
 function of the velocity that steps at a reversal, is evaluated at the original rate and filtered as the force is, away from
-rests; on one sine, where the noise would make it up, the lag is not fitted; without --sim, the friction's
-levels are sized with a free level and ramp at each stop, where the static friction holds whatever force the loop
-leaves). Candidates of the effect catalogue
+rests; on one sine, where the noise would make it up, the lag is not fitted; the reported parameters beside a
+friction are sized where the static friction does not hold whatever force the loop leaves: away from the rests,
+or beside a Stribeck hump with a free level and ramp at each stop). Candidates of the effect catalogue
 (:mod:`workbench.effects`) are added by forward selection, and dropped again when a later term makes them
 redundant; a term is accepted only when it lowers the held-out error (time blocks of the recording held out
 in turn, or another recording), passes an information criterion (BIC's penalty with the effective number of
@@ -1177,28 +1177,42 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             accepted = [t for t in accepted if t.id != "load_force"]
             group["chosen_for_fit"] = "coulomb_friction"
 
+    # the reported parameters are sized where the static friction does not hold whatever force the loop leaves: a
+    # Coulomb friction's levels (and every term's with them) on the rows away from the rests, beyond the filter's
+    # reach of one, where the friction is its sliding level; a Stribeck friction's hump lives in the approach and
+    # the departure, so beside it only the stops get a free level and ramp each. Without --sim, unless a term the
+    # report names would then be told only at the rests (less than 1 − AMBIGUITY_SHARE of it apart from the rest: a
+    # load beside the friction in one-direction motion), or one it chose for the fit unknown (COLLINEAR_SHARE).
+    # Against --sim a friction is always sized away from the rests: sized with them, the blind suite's table
+    # Coulomb frictions came out 10-14 % low (the stops' levels moved seven of eight away). A term that, so
+    # sized, no longer moves the force that matters is no finding
+    ids = {t.id for t in accepted}
+    away = selection & ~rows.near_rest
+    away_from_rests, stop_levels = False, np.zeros((rows.t.size, 0))
+    if sim is not None and {"coulomb_friction", "stribeck_friction"} & ids:
+        away_from_rests = True
+    elif sim is None and "coulomb_friction" in ids:
+        chosen = {group["chosen_for_fit"] for group in ambiguous}
+        apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
+        terms = np.column_stack([base] + [t.columns for t in accepted] + [ramps])
+        if "stribeck_friction" not in ids and _all_apart(terms[away], accepted, base.shape[1], apart):
+            away_from_rests = True
+        else:
+            levels = _stop_levels(rows, is_real.astype(float))
+            if _all_apart(np.column_stack([terms, levels])[selection], accepted, base.shape[1], apart):
+                stop_levels = levels
+    sizing = away if away_from_rests else selection
+    if away_from_rests:
+        kept = _large_enough(accepted, base, ramps, target, sizing, threshold)
+        ambiguous = [group for group in ambiguous
+                     if group["chosen_for_fit"] not in {t.id for t in accepted} - {t.id for t in kept}]
+        accepted = kept
+
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
     train_coefficients, _ = _fit(design[train], target[train])
     augmented_prediction = known + design @ train_coefficients
-    design_fit = np.column_stack([design, ramps])
-    if sim is None and "coulomb_friction" in {t.id for t in accepted}:
-        # the friction's levels are sized on the motion: at each stop the static friction holds whatever force the
-        # loop left, a free level there; unless that leaves a term the report names told only at the stops (a load
-        # beside the friction in one-direction motion), or one it chose for the fit unknown. Not against --sim: on
-        # the blind suite's table recordings, with the levels free, seven of eight frictions beside a force gain or
-        # a mass change moved away from the truth and a gain went out of tolerance (the cause is not known)
-        levels = np.column_stack([design_fit, _stop_levels(rows, is_real.astype(float))])
-        chosen = {group["chosen_for_fit"] for group in ambiguous}
-        apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
-        if _all_apart(levels[selection], accepted, base.shape[1], apart):
-            design_fit = levels
-    # against --sim, a friction's levels are sized away from the rests (beyond the filter's reach of one), where the
-    # static friction holds whatever force the loop leaves: with those rows, on the blind suite's table s-curves,
-    # the Coulomb frictions came out 10-14 % low (free levels at the stops, as above, moved them away)
-    sizing = selection
-    if sim is not None and {"coulomb_friction", "stribeck_friction"} & {t.id for t in accepted}:
-        sizing = selection & ~rows.near_rest
+    design_fit = np.column_stack([design, ramps, stop_levels])
     c, all_residual = _fit(design_fit[sizing], target[sizing])
     covariance = _hac_covariance(design_fit[sizing], all_residual)[:design.shape[1], :design.shape[1]]
     all_coefficients = c[:design.shape[1]]
@@ -1609,6 +1623,32 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
         if folds and not score < _held_out_ssr(nested, target, train, folds) * (1 - 1e-3):
             return None
     return score, trial, c, r
+
+
+def _large_enough(accepted: list, base: np.ndarray, ramps: np.ndarray, target: np.ndarray, rows: np.ndarray,
+                  threshold: float) -> list:
+    """``accepted`` without the terms whose force, fitted on the rows ``rows`` beside ``base``, the others and
+    ``ramps``, has an RMS there below ``threshold`` (N): the first such term dropped, again until none is (a term
+    another completes is sized with it)."""
+    accepted = list(accepted)
+    while accepted:
+        design = np.column_stack([base] + [t.columns for t in accepted] + [ramps])[rows]
+        c, _ = _fit(design, target[rows])
+        small = None
+        start = base.shape[1]
+        for index, term in enumerate(accepted):
+            own = np.arange(start, start + term.columns.shape[1])
+            start += term.columns.shape[1]
+            if any(other.completes == term.id for other in accepted):
+                continue
+            sized = np.r_[_columns_of(term.completes, accepted, base.shape[1]), own]
+            if _rms(design[:, sized] @ c[sized]) < threshold:
+                small = index
+                break
+        if small is None:
+            break
+        accepted.pop(small)
+    return accepted
 
 
 def _kept_apart(others: np.ndarray, own: np.ndarray, share: float) -> bool:
