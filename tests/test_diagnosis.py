@@ -1045,21 +1045,28 @@ def test_a_friction_is_sized_on_the_motion_with_a_free_level_at_each_stop():
     assert low <= effects["stribeck_friction"]["parameters"]["vs_m_s"] <= high
 
 
-def test_a_load_in_the_stead_of_a_one_direction_friction_is_left_to_the_friction():
-    """The generator's case 077 of seed 1: a Stribeck friction in one-direction moves. A load is accepted beside
-    it and reported ambiguous with the friction (both make one constant there), and the split between the two
-    rested on the force at the stops: Fc came out 28 % low, Fs 17 % low. The load is the friction's level, not a
-    second constant beside it: left to the friction, Fc and Fs are within 10 %, and the ambiguity is still said."""
+def _one_way_stribeck_within_10_percent(seed: int, index: int, name: str):
+    """The diagnosis of the generator's case ``index`` of ``seed`` (``name``, a Stribeck friction alone in
+    one-direction moves), checked to name that friction alone with Fc and Fs within 10 % (command units)."""
     from workbench.concealed import blind, build_case, case_specs
 
-    case = build_case(case_specs(1)[77])
-    assert case.name == "077-generic-stribeck_friction" and case.description["experiment"] == "moves-one-way"
+    case = build_case(case_specs(seed)[index])
+    assert case.name == name and case.description["experiment"] == "moves-one-way"
     result = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6)
     effects = {e["id"]: e["parameters"] for e in result.report["effects"]}
     assert set(effects) == {"stribeck_friction"}
     truth = case.truth[0].command_units
     for key in ("Fc_N", "Fs_N"):
         assert effects["stribeck_friction"][key] == pytest.approx(truth[key], rel=0.1), key
+    return result
+
+
+def test_a_load_in_the_stead_of_a_one_direction_friction_is_left_to_the_friction():
+    """The generator's case 077 of seed 1: a Stribeck friction in one-direction moves. A load is accepted beside
+    it and reported ambiguous with the friction (both make one constant there), and the split between the two
+    rested on the force at the stops: Fc came out 28 % low, Fs 17 % low. The load is the friction's level, not a
+    second constant beside it: left to the friction, Fc and Fs are within 10 %, and the ambiguity is still said."""
+    result = _one_way_stribeck_within_10_percent(1, 77, "077-generic-stribeck_friction")
     groups = [group for group in result.report["ambiguous"] if group["ids"] == ["load_force", "coulomb_friction"]]
     assert len(groups) == 1 and groups[0]["chosen_for_fit"] == "coulomb_friction"
     assert "load_force" not in {e["id"] for e in result.model_effects}
@@ -1070,16 +1077,7 @@ def test_a_load_with_a_stribeck_hump_beside_it_in_one_direction_motion_is_a_fric
     damped mode. Its sliding level and a constant load are one constant there, so a load was chosen for the fit
     and nothing was named. The hump near rest is friction, which a load does not make: tried in the load's
     stead, the friction and its hump pass, and the level is still said to be ambiguous with a load."""
-    from workbench.concealed import blind, build_case, case_specs
-
-    case = build_case(case_specs(6)[7])
-    assert case.name == "007-generic-stribeck_friction-outside" and case.description["experiment"] == "moves-one-way"
-    result = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6)
-    effects = {e["id"]: e["parameters"] for e in result.report["effects"]}
-    assert set(effects) == {"stribeck_friction"}
-    truth = case.truth[0].command_units
-    for key in ("Fc_N", "Fs_N"):
-        assert effects["stribeck_friction"][key] == pytest.approx(truth[key], rel=0.1), key
+    result = _one_way_stribeck_within_10_percent(6, 7, "007-generic-stribeck_friction-outside")
     assert any(set(group["ids"]) == {"load_force", "coulomb_friction"} for group in result.report["ambiguous"])
     assert result.report["fit"]["augmented"]["test"] > result.report["fit"]["nominal"]["test"] + 15
 
