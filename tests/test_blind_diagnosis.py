@@ -84,7 +84,8 @@ def _summary(results):
     covered = intervals = 0  # checked parameters whose truth lies within the reported 95 % interval
     null_cases = null_false = other_false = 0
     parameter_checks = parameter_failures = 0
-    lines = [f"{'case':58s} {'truth (share %)':44s} reported / parameter errors (× tolerance)"]
+    lines = [f"{'case':58s} {'truth (share %)':44s} reported / parameter errors (× tolerance; * the truth outside "
+             "the reported 95 % interval)"]
     per_effect = {}
     for case, report in results:
         reported = {entry["id"]: entry.get("parameters", {}) for entry in report.get("effects", [])}
@@ -112,11 +113,14 @@ def _summary(results):
                     failed = not error <= 1.0
                     parameter_failures += failed
                     stats[3] += failed
-                    notes.append(f"{key} {error:.2f}")
+                    outside = ""
                     if key in reported_ci[effect.name]:
                         low, high = reported_ci[effect.name][key]
                         intervals += 1
-                        covered += bool(low <= effect.command_units[key] <= high)
+                        inside = low <= effect.command_units[key] <= high
+                        covered += inside
+                        outside = "" if inside else "*"
+                    notes.append(f"{key} {error:.2f}{outside}")
             elif effect.name in named_ambiguous:  # still a miss: the report says the data cannot tell it
                 ambiguous += 1
                 notes.append(f"{effect.name} ambiguous")
