@@ -1275,7 +1275,8 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
             fitted = np.column_stack([design_fit, -recording_rows]) if levelled_step else design_fit
             key = next(iter(term.shape))
             ends = _shape_interval(term, fitted, own, target, sizing)
-            # searched without the stops' levels, the shape's value can lie beside the profile's least with them
+            # searched on all the selection's rows without the stops' levels, the shape's value can lie beside the
+            # profile's least on the rows and design the parameters are sized with
             ci[key] = [min(*ends, values[key]), max(*ends, values[key])]
             for end in ends:
                 moved = fitted.copy()
