@@ -133,3 +133,21 @@ def test_15_N_cannot_be_held_just_past_a_segment_boundary():
                                        table.force_max_N, np.asarray(table.currents), axis.current_limit_A)[1, :, 0]
     assert np.all(produced[:3] > -14.95), produced
     assert np.allclose(produced[3:], -15.0, atol=1e-9), produced
+
+
+def test_a_run_with_its_own_reference_shapes_is_rebuilt_from_its_file(tmp_path):
+    """The closed-loop re-simulation of a diagnosis rebuilds the run from the recording's metadata: a reference
+    shape that is not the default (another s-curve) must come back from the MCAP file, not the default's."""
+    from loggers.mcap_reader import read_recording
+    from loggers.mcap_writer import write_recording
+    from workbench.experiments import ExperimentSettings
+    from workbench.simulation import run_from_metadata
+
+    shape = ExperimentSettings(s_curve_distance_m=8e-3, s_curve_move_s=0.7, s_curve_start_s=1.0,
+                               s_curve_startup_step=False)
+    settings = SimulationSettings(experiment="s-curve", controller="pid", duration_s=3.0, seed=4, experiment_settings=shape)
+    write_recording(simulate(settings), tmp_path / "run.mcap")
+    rebuilt, table, controllers = run_from_metadata(read_recording(tmp_path / "run.mcap").metadata)
+    assert rebuilt.experiment_settings == shape
+    again = simulate(rebuilt, table=table, controllers=controllers)
+    np.testing.assert_array_equal(again.signal("x/force_cmd"), simulate(settings).signal("x/force_cmd"))

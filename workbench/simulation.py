@@ -500,6 +500,7 @@ def _recording(settings, table, controllers, reference, slow, fast, period, tick
         "position_noise_m": settings.position_noise_m,
         "quantize": settings.quantize,
         "substeps": settings.substeps,
+        "experiment_settings": asdict(settings.experiment_settings),
         "effects": [{"name": e.name, "axis": e.axis, "parameters": dict(e.parameters)} for e in settings.effects],
         "table": asdict(table),
         "controllers": asdict(controllers),
@@ -530,7 +531,8 @@ def _from_asdict(cls, value: dict):
 
 def run_from_metadata(metadata: dict) -> tuple:
     """``(SimulationSettings, TableParameters, ControllerSettings)`` of the run a recording's metadata
-    describes, the inverse of what :func:`simulate` records (the reference's shape is the default one).
+    describes, the inverse of what :func:`simulate` records (a recording without ``experiment_settings``, made
+    before they were recorded, has the default reference shapes).
 
     Raises KeyError, TypeError or ValueError when the metadata is not a simulation's.
     """
@@ -538,7 +540,9 @@ def run_from_metadata(metadata: dict) -> tuple:
     settings = SimulationSettings(experiment=metadata["experiment"], controller=metadata["controller"],
                                   duration_s=float(metadata["duration_s"]), effects=effects, seed=int(metadata["seed"]),
                                   position_noise_m=float(metadata["position_noise_m"]),
-                                  quantize=bool(metadata["quantize"]), substeps=int(metadata["substeps"]))
+                                  quantize=bool(metadata["quantize"]), substeps=int(metadata["substeps"]),
+                                  experiment_settings=_from_asdict(ExperimentSettings,
+                                                                   metadata.get("experiment_settings", {})))
     return (settings, _from_asdict(TableParameters, metadata["table"]),
             _from_asdict(ControllerSettings, metadata["controllers"]))
 
