@@ -720,6 +720,28 @@ def test_against_the_simulation_a_term_too_small_once_sized_away_from_the_rests_
     assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(truth["coulomb_friction"]["Fc_N"], rel=0.1)
 
 
+def test_against_the_simulation_the_parameters_are_corrected_by_re_simulation():
+    """The generator's cases 048 of seed 3 (a mass change and a Coulomb friction on a circle) and 029 of seed 0 (a
+    mass change on s-curves), against --sim. The inverse dynamics gave a mass change 24 % and 2 % small (the
+    table's current loops and look-up table answer the extra mass, which it does not model), the truth outside
+    the 95 % interval in both. The run simulated again with the effects found, diagnosed alike, shows that shift,
+    and it is subtracted: both within 10 % (0:029 within 1 %), the truth inside the interval of 0:029."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    for seed, index, within in ((3, 48, 0.1), (0, 29, 0.01)):
+        case = build_case(case_specs(seed)[index])
+        truth = {effect.name: effect.parameters for effect in case.truth}
+        report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+        effects = {e["id"]: e for e in report["effects"]}
+        assert set(effects) == set(truth)
+        change = effects["mass_change"]
+        assert change["re_simulation"]["corrected"] is True
+        assert change["parameters"]["dM_kg"] == pytest.approx(truth["mass_change"]["dM_kg"], rel=within)
+        assert "simulated again" in report["method"]["re_simulation_check"]
+    low, high = change["ci95"]["dM_kg"]
+    assert low <= truth["mass_change"]["dM_kg"] <= high
+
+
 def test_a_coulomb_friction_is_sized_away_from_the_rests():
     """The generator's case 085 of seed 2: a Coulomb friction in one-direction moves with dwells, beside a
     friction that drifts. At the rests the static friction holds whatever force the loop leaves; sized with a

@@ -1016,7 +1016,16 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
 
     Raises :class:`InputError` when the data cannot support a diagnosis (too short, no force command,
     constant position) or an argument is out of range.
+
+    Against a ``sim`` the simulator can rebuild (a ``workbench simulate`` recording), the reported parameters are
+    checked by re-simulation (:func:`_checked_by_re_simulation`).
     """
+    diagnosis = _diagnosis(recording, axis=axis, sim=sim, train_fraction=train_fraction, validate=validate)
+    return _checked_by_re_simulation(diagnosis, sim, axis, train_fraction) if sim is not None else diagnosis
+
+
+def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) -> Diagnosis:
+    """:func:`diagnose` without the check by re-simulation."""
     if not isinstance(axis, str):
         raise InputError(f"--axis must be a name like x or y, got {axis!r}")
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
@@ -1361,6 +1370,81 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
                      generic_rate_hz=1.0 / real.period_s if foreign else None,
                      residuals=residuals, notes=notes)
+
+
+#: parameters whose sign a correction by re-simulation must keep (a level, a size); ``gain`` keeps that of gain − 1
+_SIGNED_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
+
+
+def _checked_by_re_simulation(diagnosis: Diagnosis, sim, axis: str, train_fraction: float) -> Diagnosis:
+    """``diagnosis`` with each reported parameter corrected by the shift the diagnosis itself makes at it.
+
+    The run of ``sim`` (its seed, experiment, controller and model) is simulated again with the effects of the
+    augmented model added, and diagnosed against ``sim`` as the recording was. Where an effect is found again, the
+    shift of each parameter (found again − found) is the method's bias at the found values, and is subtracted once
+    (one step of indirect inference): the loop answers an effect through the table's current loops and look-up
+    table, which the inverse dynamics does not model, and a mass change came out 2–25 % small. The interval is the
+    found one joined with the found one moved by the correction (it holds both values). An effect not found again
+    keeps its values; one whose correction would reverse the sign of a level (or of gain − 1) keeps them too, its
+    interval joined as above. ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the
+    report's ``method.re_simulation_check`` says which was done."""
+    from workbench.effects import Effect
+    from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
+
+    report = diagnosis.report
+    missing = [key for key in RUN_METADATA_KEYS if key not in sim.metadata]
+    if not report["effects"] or missing:
+        report["method"]["re_simulation_check"] = (
+            "none: no effect reported" if not report["effects"]
+            else f"skipped: --sim is no run the simulator can rebuild (its metadata lacks {missing[0]})")
+        return diagnosis
+    own = [e for e in diagnosis.model_effects if e.get("comment") != "from the simulation's model"]
+    try:
+        settings, table, controllers = run_from_metadata(sim.metadata)
+        added = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis) for e in own)
+        rerun = simulate(dataclasses.replace(settings, effects=settings.effects + added), table=table,
+                         controllers=controllers)
+        again = _diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None).report
+    except (InputError, KeyError, TypeError, ValueError) as error:
+        report["method"]["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
+        return diagnosis
+    seen = _by_occurrence(again["effects"])
+    corrected_by_key = {}
+    for key, entry in _by_occurrence(report["effects"]).items():
+        values, shown = entry["parameters"], seen.get(key, {}).get("parameters")
+        if shown is None or set(shown) != set(values):
+            entry["re_simulation"] = "not found again in the run simulated with the augmented model: as found"
+            continue
+        shift = {k: shown[k] - values[k] for k in values}
+        if "phase_rad" in shift:
+            shift["phase_rad"] = (shift["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
+        corrected = {k: values[k] - shift[k] for k in values}
+        applied = all(np.sign(corrected[k]) == np.sign(values[k]) for k in values if k in _SIGNED_PARAMETERS) and (
+            "gain" not in values or np.sign(corrected["gain"] - 1.0) == np.sign(values["gain"] - 1.0))
+        entry["ci95"] = {k: [min(low, low - shift[k]), max(high, high - shift[k])]
+                         for k, (low, high) in entry["ci95"].items()}
+        entry["re_simulation"] = {"found": dict(values), "found_again": dict(shown), "corrected": applied}
+        if applied:
+            entry["parameters"] = corrected
+            corrected_by_key[key] = corrected
+    model_effects = []
+    for key, effect in _by_occurrence(list(diagnosis.model_effects)).items():
+        if key in corrected_by_key and "comment" not in effect:
+            effect = effect | {"parameters": _model_parameters(effect["id"], corrected_by_key[key])}
+        model_effects.append(effect)
+    report["method"]["re_simulation_check"] = (
+        "the run simulated again with the augmented model and diagnosed against --sim: each parameter corrected "
+        "by the shift found there (an effect's re_simulation says what was found again)")
+    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(model_effects))
+
+
+def _by_occurrence(effects: list) -> dict:
+    """``{(id, n): effect}`` in order, n counting the effects of the same id before it (two ripples, say)."""
+    keyed, counts = {}, {}
+    for effect in effects:
+        counts[effect["id"]] = counts.get(effect["id"], -1) + 1
+        keyed[(effect["id"], counts[effect["id"]])] = effect
+    return keyed
 
 
 def _nominal_known(info: dict, data: KinematicData, floor: float) -> np.ndarray:
