@@ -18,7 +18,8 @@ on one sine) are reported as ambiguous, not named.
 What remains is described as unexplained residual (frequency, position, velocity, time) in N.
 With a ``--sim`` of the same run, the simulation's own residual is subtracted sample by sample when that
 predicts the held-out force better than the fitted nominal lag; a chosen ripple's period is refined by
-least squares.
+least squares. Against a ``--sim`` the simulator can rebuild, the reported parameters are corrected by the
+shift the method makes on that run simulated again with them (:func:`_checked_by_re_simulation`).
 
 Signs follow the plant, ``M dv/dt = g·F − B v + f_effects``: the force command is
 ``F = (M a + B v − f_effects)/g``, so a ``load_force`` F_N appears in the command as ``−F_N`` and a
@@ -1021,7 +1022,7 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     checked by re-simulation (:func:`_checked_by_re_simulation`).
     """
     diagnosis = _diagnosis(recording, axis=axis, sim=sim, train_fraction=train_fraction, validate=validate)
-    return _checked_by_re_simulation(diagnosis, sim, axis, train_fraction) if sim is not None else diagnosis
+    return _checked_by_re_simulation(diagnosis, recording, sim, axis, train_fraction) if sim is not None else diagnosis
 
 
 def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) -> Diagnosis:
@@ -1376,11 +1377,14 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) ->
 _SIGNED_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
 
 
-def _checked_by_re_simulation(diagnosis: Diagnosis, sim, axis: str, train_fraction: float) -> Diagnosis:
-    """``diagnosis`` with each reported parameter corrected by the shift the diagnosis itself makes at it.
+def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, train_fraction: float) -> Diagnosis:
+    """``diagnosis`` of ``recording`` with each reported parameter corrected by the shift the diagnosis itself
+    makes at it.
 
     The run of ``sim`` (its seed, experiment, controller and model) is simulated again with the effects of the
-    augmented model added, and diagnosed against ``sim`` as the recording was. Where an effect is found again, the
+    augmented model added. Only where that run's force command is closer to the recording's than the simulation's
+    is (RMS over the run; else the augmented model does not make the recording's run, and a shift found on it says
+    nothing of the recording) is it diagnosed against ``sim`` as the recording was. Where an effect is found again, the
     shift of each parameter (found again − found) is the method's bias at the found values, and is subtracted once
     (one step of indirect inference): the loop answers an effect through the table's current loops and look-up
     table, which the inverse dynamics does not model, and a mass change came out 2–25 % small. The interval is the
@@ -1404,6 +1408,16 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, sim, axis: str, train_fracti
         added = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis) for e in own)
         rerun = simulate(dataclasses.replace(settings, effects=settings.effects + added), table=table,
                          controllers=controllers)
+        forces = [_read_axis(r, axis, what).force for r, what in ((recording, "recording"), (sim, "--sim"),
+                                                                   (rerun, "re-simulation"))]
+        if len({force.size for force in forces}) > 1:
+            report["method"]["re_simulation_check"] = "skipped: the run simulated again has another length"
+            return diagnosis
+        if not _rms(forces[0] - forces[2]) < _rms(forces[0] - forces[1]):
+            report["method"]["re_simulation_check"] = (
+                f"not applied: the run simulated with the augmented model is no closer to the recording's force "
+                f"command (RMS {_rms(forces[0] - forces[2]):.3g} N) than the simulation's ({_rms(forces[0] - forces[1]):.3g} N)")
+            return diagnosis
         again = _diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None).report
     except (InputError, KeyError, TypeError, ValueError) as error:
         report["method"]["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
