@@ -731,12 +731,14 @@ def test_against_the_simulation_the_parameters_are_corrected_by_re_simulation():
     for seed, index, within in ((3, 48, 0.1), (0, 29, 0.01)):
         case = build_case(case_specs(seed)[index])
         truth = {effect.name: effect.parameters for effect in case.truth}
-        report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+        diagnosis = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6)
+        report = diagnosis.report
         effects = {e["id"]: e for e in report["effects"]}
         assert set(effects) == set(truth)
         change = effects["mass_change"]
         assert change["re_simulation"]["corrected"] is True
         assert change["parameters"]["dM_kg"] == pytest.approx(truth["mass_change"]["dM_kg"], rel=within)
+        assert f"dM_kg = {float(change['parameters']['dM_kg'])!r}" in diagnosis.model_toml()  # the model has it too
         assert "simulated again" in report["method"]["re_simulation_check"]
     low, high = change["ci95"]["dM_kg"]
     assert low <= truth["mass_change"]["dM_kg"] <= high

@@ -1025,8 +1025,9 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     return _checked_by_re_simulation(diagnosis, recording, sim, axis, train_fraction) if sim is not None else diagnosis
 
 
-def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) -> Diagnosis:
-    """:func:`diagnose` without the check by re-simulation."""
+def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, candidates=None) -> Diagnosis:
+    """:func:`diagnose` without the check by re-simulation; ``candidates``, ids, those the selection offers (None:
+    the whole catalogue)."""
     if not isinstance(axis, str):
         raise InputError(f"--axis must be a name like x or y, got {axis!r}")
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
@@ -1144,7 +1145,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) ->
     else:
         selection, folds = train, [test]
     accepted = _select(rows, target, base, selection, folds, is_real, threshold, with_sim=sim is not None,
-                       only=None, step_rows=recording_rows)
+                       only=candidates, step_rows=recording_rows)
     # a significant drift of the residual (outside the catalogue: reported as unexplained when it is large enough
     # to matter) would bias the effects' sizes, however small, and hides the smaller ones in its correlated
     # residual: it is fitted beside them as an unreported nuisance, a term that then fails the tests (one that
@@ -1163,7 +1164,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) ->
         while (failing := _first_failing(accepted, with_ramps, target, selection, folds, threshold)) is not None:
             accepted.pop(failing)
         more = _select(rows, target, with_ramps, selection, folds, is_real, threshold, with_sim=sim is not None,
-                       only=None, step_rows=recording_rows, start=accepted)
+                       only=candidates, step_rows=recording_rows, start=accepted)
         def held_out(terms):
             return _held_out_ssr(np.column_stack([base] + [t.columns for t in terms]), target, selection, folds)
         if {t.id for t in accepted} <= {t.id for t in more} or held_out(more) < held_out(accepted):
@@ -1373,7 +1374,8 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate) ->
                      residuals=residuals, notes=notes)
 
 
-#: parameters whose sign a correction by re-simulation must keep (a level, a size); ``gain`` keeps that of gain − 1
+#: parameters (a level, a size) that a correction by re-simulation may move by less than half their value; ``gain``
+#: by less than half of gain − 1
 _SIGNED_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
 
 
@@ -1389,9 +1391,10 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     (one step of indirect inference): the loop answers an effect through the table's current loops and look-up
     table, which the inverse dynamics does not model, and a mass change came out 2–25 % small. The interval is the
     found one joined with the found one moved by the correction (it holds both values). An effect not found again
-    keeps its values; one whose correction would reverse the sign of a level (or of gain − 1) keeps them too, its
-    interval joined as above. ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the
-    report's ``method.re_simulation_check`` says which was done."""
+    keeps its values; so does one whose correction would move a level (or gain − 1) by half its value or more
+    (no small bias: the method is not near linear there), its interval joined as above. ``sim`` recordings the
+    simulator cannot rebuild leave the diagnosis as it is; the report's ``method.re_simulation_check`` says which
+    was done."""
     from workbench.effects import Effect
     from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
 
@@ -1413,16 +1416,23 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         if len({force.size for force in forces}) > 1:
             report["method"]["re_simulation_check"] = "skipped: the run simulated again has another length"
             return diagnosis
-        if not _rms(forces[0] - forces[2]) < _rms(forces[0] - forces[1]):
+        augmented_error, nominal_error = _rms(forces[0] - forces[2]), _rms(forces[0] - forces[1])
+        if not augmented_error < nominal_error:
             report["method"]["re_simulation_check"] = (
                 f"not applied: the run simulated with the augmented model is no closer to the recording's force "
-                f"command (RMS {_rms(forces[0] - forces[2]):.3g} N) than the simulation's ({_rms(forces[0] - forces[1]):.3g} N)")
+                f"command (RMS {augmented_error:.3g} N) than the simulation's ({nominal_error:.3g} N)")
             return diagnosis
-        again = _diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None).report
+        # the effects of the model offered alone (a Stribeck hump completes a Coulomb friction): what is wanted is
+        # the shift of their sizes, and a run so near the recording's can otherwise choose apart by chance (seed 4
+        # case 083's mass change was first taken for a force gain there, ambiguous with it)
+        offered = {e["id"] for e in own}
+        offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()
+        again = _diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None,
+                           candidates=tuple(offered))
     except (InputError, KeyError, TypeError, ValueError) as error:
         report["method"]["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
         return diagnosis
-    seen = _by_occurrence(again["effects"])
+    seen = _by_occurrence(again.report["effects"])
     corrected_by_key = {}
     for key, entry in _by_occurrence(report["effects"]).items():
         values, shown = entry["parameters"], seen.get(key, {}).get("parameters")
@@ -1433,18 +1443,22 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         if "phase_rad" in shift:
             shift["phase_rad"] = (shift["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
         corrected = {k: values[k] - shift[k] for k in values}
-        applied = all(np.sign(corrected[k]) == np.sign(values[k]) for k in values if k in _SIGNED_PARAMETERS) and (
-            "gain" not in values or np.sign(corrected["gain"] - 1.0) == np.sign(values["gain"] - 1.0))
+        sizes = {k: values[k] for k in values if k in _SIGNED_PARAMETERS} | (
+            {"gain": values["gain"] - 1.0} if "gain" in values else {})
+        applied = all(abs(shift[k]) < 0.5 * abs(size) for k, size in sizes.items())
         entry["ci95"] = {k: [min(low, low - shift[k]), max(high, high - shift[k])]
                          for k, (low, high) in entry["ci95"].items()}
         entry["re_simulation"] = {"found": dict(values), "found_again": dict(shown), "corrected": applied}
         if applied:
             entry["parameters"] = corrected
             corrected_by_key[key] = corrected
-    model_effects = []
-    for key, effect in _by_occurrence(list(diagnosis.model_effects)).items():
-        if key in corrected_by_key and "comment" not in effect:
-            effect = effect | {"parameters": _model_parameters(effect["id"], corrected_by_key[key])}
+    counts, model_effects = {}, []  # the model's own effects (no comment) are the reported ones, in order
+    for effect in diagnosis.model_effects:
+        if "comment" not in effect:
+            counts[effect["id"]] = counts.get(effect["id"], -1) + 1
+            key = (effect["id"], counts[effect["id"]])
+            if key in corrected_by_key:
+                effect = effect | {"parameters": _model_parameters(effect["id"], corrected_by_key[key])}
         model_effects.append(effect)
     report["method"]["re_simulation_check"] = (
         "the run simulated again with the augmented model and diagnosed against --sim: each parameter corrected "
