@@ -1,4 +1,5 @@
-"""Diagnosis speed: the EMPS recording (goal 5 s) and a 60 s two-axis simulated recording (goal 10 s); prints a table."""
+"""Diagnosis speed: the EMPS recording (goal 5 s) and 60 s two-axis simulated recordings (goal 10 s), one of them
+checked by re-simulation against its --sim (the issue's goal holds for the whole diagnosis); prints a table."""
 import sys
 import tempfile
 import time
@@ -35,6 +36,14 @@ def main() -> None:
     start = time.perf_counter()
     diagnose(real)
     rows.append(("60 s two-axis simulation, foreign", time.perf_counter() - start, 10.0))
+    # a circle, where the friction is found and the check by re-simulation is applied (a second diagnosis)
+    sim = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=60.0))
+    real = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=60.0,
+                                       effects=(Effect("coulomb_friction", {"Fc_N": 3.0}),)))
+    start = time.perf_counter()
+    checked = diagnose(real, sim=sim).report
+    rows.append(("60 s two-axis circle, --sim, re-simulated", time.perf_counter() - start, 10.0))
+    print(f"circle: {checked['method']['re_simulation_check']}")
     print(f"{'case':40s} {'time s':>8s} {'goal s':>8s} {'goal/time':>10s}")
     for name, seconds, goal in rows:
         print(f"{name:40s} {seconds:8.2f} {goal:8.1f} {goal / seconds:10.1f}")
