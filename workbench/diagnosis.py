@@ -100,6 +100,8 @@ PAIRED_POSITION_SHARE = 0.05
 #: without --validate, terms are accepted on blocked cross-validation: the recording in this many contiguous
 #: blocks, each held out in turn (a single split leaves a step near it, or after it, untestable)
 VALIDATION_BLOCKS = 5
+#: the comment on the augmented model's effects that come from the --sim's own model
+_SIMULATION_MODEL = "from the simulation's model"
 #: the candidate effects tested (ids of workbench.effects); mass_change and force_gain only against --sim
 CANDIDATES = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
               "mass_change", "command_delay", "force_gain", "step_disturbance")
@@ -1316,7 +1318,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
         model_effects = [e for e in model_effects if e["id"] != "coulomb_friction"]
         effects = [e for e in effects if e["id"] != "coulomb_friction"]
     if nominal_info is not None:
-        model_effects = [{"id": n, "parameters": v, "comment": "from the simulation's model"}
+        model_effects = [{"id": n, "parameters": v, "comment": _SIMULATION_MODEL}
                          for n, v in nominal_info["effects"]] + model_effects
 
     real_rows = is_real
@@ -1377,93 +1379,106 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
 #: parameters (a level, a size) that a correction by re-simulation may move by less than half their value; ``gain``
 #: by less than half of gain − 1
 _SIGNED_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
+#: steps of the check by re-simulation, each a simulation and a diagnosis of it
+RE_SIMULATION_STEPS = 3
 
 
 def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, train_fraction: float) -> Diagnosis:
-    """``diagnosis`` of ``recording`` with each reported parameter corrected by the shift the diagnosis itself
-    makes at it.
+    """``diagnosis`` of ``recording`` with each reported parameter corrected for the shift the method itself makes.
 
-    The run of ``sim`` (its seed, experiment, controller and model) is simulated again with the effects of the
-    augmented model added. Only where that run's force command is closer to the recording's than the simulation's
-    is (RMS over the run; else the augmented model does not make the recording's run, and a shift found on it says
-    nothing of the recording) is it diagnosed against ``sim`` as the recording was. Where an effect is found again, the
-    shift of each parameter (found again − found) is the method's bias at the found values, and is subtracted once
-    (one step of indirect inference): the loop answers an effect through the table's current loops and look-up
-    table, which the inverse dynamics does not model, and a mass change came out 2–25 % small. The interval is the
-    found one joined with the found one moved by the correction (it holds both values). An effect not found again
-    keeps its values; so does one whose correction would move a level (or gain − 1) by half its value or more
-    (no small bias: the method is not near linear there), its interval joined as above. ``sim`` recordings the
-    simulator cannot rebuild leave the diagnosis as it is; the report's ``method.re_simulation_check`` says which
-    was done."""
+    Indirect inference: the values θ are sought whose run the method diagnoses as the recording's values p. The
+    run of ``sim`` (its seed, experiment, shapes, controller and model) is simulated with the augmented model's
+    effects at θ (first θ = p) and diagnosed against ``sim`` as the recording was, the model's own effects alone as
+    candidates; where an effect is found again at g, θ moves by p − g (:data:`RE_SIMULATION_STEPS` steps). The
+    loop answers an effect through the table's current loops and look-up table, which the inverse dynamics does
+    not model: a mass change came out 2–25 % small. A step is taken only where its run's force command is closer
+    to the recording's than the simulation's is (else the augmented model does not make the recording's run, and
+    a shift found on it says nothing of the recording); an effect not found again keeps the θ it has, and so does
+    one whose θ would lie half a level (or half of gain − 1) or more from p (no small bias: the method is not
+    near linear there). The interval is the found one joined with the found one moved by θ − p (it holds both
+    values). ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the report's
+    ``method.re_simulation_check`` and each effect's ``re_simulation`` say what was done."""
     from workbench.effects import Effect
     from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
 
     report = diagnosis.report
+    method = report["method"]
     missing = [key for key in RUN_METADATA_KEYS if key not in sim.metadata]
     if not report["effects"] or missing:
-        report["method"]["re_simulation_check"] = (
+        method["re_simulation_check"] = (
             "none: no effect reported" if not report["effects"]
             else f"skipped: --sim is no run the simulator can rebuild (its metadata lacks {missing[0]})")
         return diagnosis
-    own = [e for e in diagnosis.model_effects if e.get("comment") != "from the simulation's model"]
+    entries = _by_occurrence(report["effects"])
+    found = {key: dict(entry["parameters"]) for key, entry in entries.items()}
+    theta, again_at, steps = dict(found), {}, 0
+    offered = {key[0] for key in found} | {e["id"] for e in diagnosis.model_effects if "comment" in e}
+    offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()  # a hump completes a Coulomb level
     try:
         settings, table, controllers = run_from_metadata(sim.metadata)
-        added = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis) for e in own)
-        rerun = simulate(dataclasses.replace(settings, effects=settings.effects + added), table=table,
-                         controllers=controllers)
-        forces = [_read_axis(r, axis, what).force for r, what in ((recording, "recording"), (sim, "--sim"),
-                                                                   (rerun, "re-simulation"))]
-        if len({force.size for force in forces}) > 1:
-            report["method"]["re_simulation_check"] = "skipped: the run simulated again has another length"
-            return diagnosis
-        augmented_error, nominal_error = _rms(forces[0] - forces[2]), _rms(forces[0] - forces[1])
-        if not augmented_error < nominal_error:
-            report["method"]["re_simulation_check"] = (
-                f"not applied: the run simulated with the augmented model is no closer to the recording's force "
-                f"command (RMS {augmented_error:.3g} N) than the simulation's ({nominal_error:.3g} N)")
-            return diagnosis
-        # the effects of the model offered alone (a Stribeck hump completes a Coulomb friction): what is wanted is
-        # the shift of their sizes, and a run so near the recording's can otherwise choose apart by chance (seed 4
-        # case 083's mass change was first taken for a force gain there, ambiguous with it)
-        offered = {e["id"] for e in own}
-        offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()
-        again = _diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None,
-                           candidates=tuple(offered))
+        base = _read_axis(recording, axis, "recording").force
+        nominal_error = _rms(base - _read_axis(sim, axis, "--sim").force)
+        for _ in range(RE_SIMULATION_STEPS):
+            added = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis)
+                          for e in _model_at(diagnosis.model_effects, theta) if e.get("comment") != _SIMULATION_MODEL)
+            rerun = simulate(dataclasses.replace(settings, effects=settings.effects + added), table=table,
+                             controllers=controllers)
+            force = _read_axis(rerun, axis, "re-simulation").force
+            if force.size != base.size or not _rms(base - force) < nominal_error:
+                break
+            seen = _by_occurrence(_diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None,
+                                             candidates=tuple(offered)).report["effects"])
+            moved = False
+            for key, values in found.items():
+                shown = seen.get(key, {}).get("parameters")
+                if shown is None or set(shown) != set(values):
+                    continue
+                step = {k: values[k] - shown[k] for k in values}
+                if "phase_rad" in step:
+                    step["phase_rad"] = (step["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
+                moved_to = {k: theta[key][k] + step[k] for k in values}
+                sizes = {k: values[k] for k in values if k in _SIGNED_PARAMETERS} | (
+                    {"gain": values["gain"] - 1.0} if "gain" in values else {})
+                if all(abs(moved_to[k] - values[k]) < 0.5 * abs(size) for k, size in sizes.items()):
+                    theta[key], again_at[key], moved = moved_to, shown, True
+            if not moved:
+                break
+            steps += 1
     except (InputError, KeyError, TypeError, ValueError) as error:
-        report["method"]["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
+        method["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
         return diagnosis
-    seen = _by_occurrence(again.report["effects"])
-    corrected_by_key = {}
-    for key, entry in _by_occurrence(report["effects"]).items():
-        values, shown = entry["parameters"], seen.get(key, {}).get("parameters")
-        if shown is None or set(shown) != set(values):
-            entry["re_simulation"] = "not found again in the run simulated with the augmented model: as found"
-            continue
-        shift = {k: shown[k] - values[k] for k in values}
-        if "phase_rad" in shift:
-            shift["phase_rad"] = (shift["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
-        corrected = {k: values[k] - shift[k] for k in values}
-        sizes = {k: values[k] for k in values if k in _SIGNED_PARAMETERS} | (
-            {"gain": values["gain"] - 1.0} if "gain" in values else {})
-        applied = all(abs(shift[k]) < 0.5 * abs(size) for k, size in sizes.items())
-        entry["ci95"] = {k: [min(low, low - shift[k]), max(high, high - shift[k])]
+    if not steps:
+        method["re_simulation_check"] = (
+            "not applied: no effect was found again, within half its size, in the run simulated with the augmented "
+            "model against --sim, or that run's force command was no closer to the recording's than the simulation's")
+        return diagnosis
+    for key, entry in entries.items():
+        values = found[key]
+        shift = {k: theta[key][k] - values[k] for k in values}
+        entry["ci95"] = {k: [min(low, low + shift[k]), max(high, high + shift[k])]
                          for k, (low, high) in entry["ci95"].items()}
-        entry["re_simulation"] = {"found": dict(values), "found_again": dict(shown), "corrected": applied}
-        if applied:
-            entry["parameters"] = corrected
-            corrected_by_key[key] = corrected
-    counts, model_effects = {}, []  # the model's own effects (no comment) are the reported ones, in order
-    for effect in diagnosis.model_effects:
+        entry["parameters"] = theta[key]
+        entry["re_simulation"] = ({"found": values, "found_again_last": again_at[key]} if key in again_at else
+                                  "not found again, within half its size, in the run simulated with the augmented "
+                                  "model: as found")
+    method["re_simulation_check"] = (
+        f"{steps} step(s) of the run simulated with the augmented model and diagnosed against --sim: each parameter "
+        "moved by the shift found there (an effect's re_simulation says what was found again)")
+    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(_model_at(diagnosis.model_effects, theta)))
+
+
+def _model_at(model_effects: tuple, values: dict) -> list:
+    """``model_effects`` with the parameters of its own effects (no comment: the reported ones, in order) set to
+    ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys)."""
+    counts, model = {}, []
+    for effect in model_effects:
         if "comment" not in effect:
             counts[effect["id"]] = counts.get(effect["id"], -1) + 1
             key = (effect["id"], counts[effect["id"]])
-            if key in corrected_by_key:
-                effect = effect | {"parameters": _model_parameters(effect["id"], corrected_by_key[key])}
-        model_effects.append(effect)
-    report["method"]["re_simulation_check"] = (
-        "the run simulated again with the augmented model and diagnosed against --sim: each parameter corrected "
-        "by the shift found there (an effect's re_simulation says what was found again)")
-    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(model_effects))
+            if key in values:
+                effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
+        model.append(effect)
+    return model
 
 
 def _by_occurrence(effects: list) -> dict:
