@@ -749,7 +749,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
         else:
             terms.append(_spring_term(single, centre))
     ripples = [term.shape["period_m"] for term in accepted if term.id == "force_ripple"]
-    if len(ripples) < MAX_RIPPLES:
+    if len(ripples) < MAX_RIPPLES and "force_ripple" not in dropped:
         found = _spatial_period(rows, residual, train & real, ripples + [p for p in dropped if isinstance(p, float)])
         if found is not None:
             terms.append(_ripple_term(rows, found[0], on))
@@ -770,7 +770,7 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                           lambda c, _: {"gain": 1.0 / (1.0 + c[0])},
                           "force magnitude: the command scales with the whole model force",
                           "the drive gives a different force per command than the model (force constant)"))
-    if "step_disturbance" not in names:
+    if "step_disturbance" not in names and "step_disturbance" not in dropped:
         step = _step_candidate(rows, residual, train & real, on if step_rows is None else on * step_rows)
         if step is not None:
             terms.append(step)
@@ -1389,7 +1389,8 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     Indirect inference: the values θ are sought whose run the method diagnoses as the recording's values p. The
     run of ``sim`` (its seed, experiment, shapes, controller and model) is simulated with the augmented model's
     effects at θ (first θ = p) and diagnosed against ``sim`` as the recording was, the model's own effects alone as
-    candidates; where an effect is found again at g, θ moves by p − g (:data:`RE_SIMULATION_STEPS` steps). The
+    candidates; where an effect is found again at g, θ moves by p − g (at most :data:`RE_SIMULATION_STEPS` steps,
+    ending after one that moves every parameter by less than a quarter of its interval's half-width). The
     loop answers an effect through the table's current loops and look-up table, which the inverse dynamics does
     not model: a mass change came out 2–25 % small. A step is taken only where its run's force command is closer
     to the recording's than the simulation's is (else the augmented model does not make the recording's run, and
@@ -1411,6 +1412,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         return diagnosis
     entries = _by_occurrence(report["effects"])
     found = {key: dict(entry["parameters"]) for key, entry in entries.items()}
+    intervals = {key: dict(entry["ci95"]) for key, entry in entries.items()}
     theta, again_at, steps = dict(found), {}, 0
     offered = {key[0] for key in found} | {e["id"] for e in diagnosis.model_effects if "comment" in e}
     offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()  # a hump completes a Coulomb level
@@ -1428,7 +1430,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                 break
             seen = _by_occurrence(_diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None,
                                              candidates=tuple(offered)).report["effects"])
-            moved = False
+            moved, settled = False, True
             for key, values in found.items():
                 shown = seen.get(key, {}).get("parameters")
                 if shown is None or set(shown) != set(values):
@@ -1441,9 +1443,13 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                     {"gain": values["gain"] - 1.0} if "gain" in values else {})
                 if all(abs(moved_to[k] - values[k]) < 0.5 * abs(size) for k, size in sizes.items()):
                     theta[key], again_at[key], moved = moved_to, shown, True
+                    # settled: the step moves each parameter by less than a quarter of its interval's half-width
+                    settled &= all(abs(step[k]) < 0.125 * (high - low) for k, (low, high) in intervals[key].items())
             if not moved:
                 break
             steps += 1
+            if settled:
+                break
     except (InputError, KeyError, TypeError, ValueError) as error:
         method["re_simulation_check"] = f"skipped: the run could not be simulated again ({error})"
         return diagnosis
@@ -1677,8 +1683,10 @@ def _forward(accepted, rows, target, base, train, folds, real, threshold, *, wit
     coefficients, _ = _fit(design[train], target[train])
     full_residual = target - design @ coefficients
     while len(accepted) < MAX_TERMS:
+        # the searched candidates (a ripple's spectrum, a step's scan) are not built where they are not offered
+        unoffered = () if only is None else tuple(c for c in ("force_ripple", "step_disturbance") if c not in only)
         candidates = _candidates(rows, full_residual, train, accepted, with_sim=with_sim, real=real, design=design,
-                                 step_rows=step_rows, dropped=tuple(dropped))
+                                 step_rows=step_rows, dropped=tuple(dropped) + unoffered)
         candidates = [c for c in candidates if (only is None or c.id in only) and c.id not in dropped]
         now = _baseline(design, target, train, folds)
         trials = [(term, _trial(term, design, accepted, base.shape[1], target, train, folds, threshold, now))
