@@ -744,6 +744,22 @@ def test_against_the_simulation_the_parameters_are_corrected_by_re_simulation():
     assert low <= truth["mass_change"]["dM_kg"] <= high
 
 
+def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_make_the_run():
+    """A 2 N Coulomb friction on the table's PRBS (holds shorter than the filter passes) is named a force ripple
+    (docs/diagnosis.md, Limits). Simulated with that ripple, the run's force command is further from the
+    recording's than the simulation's is: the model does not make the recording's run, so a shift found on it
+    says nothing, and the parameters stay as found (one step would have grown the ripple 36 %)."""
+    from workbench.diagnosis import _diagnosis
+
+    common = dict(experiment="prbs", controller="pid", duration_s=15.0)
+    sim = simulate(SimulationSettings(**common))
+    real = simulate(SimulationSettings(**common, effects=(Effect("coulomb_friction", {"Fc_N": 2.0}),)))
+    checked = diagnose(real, sim=sim).report
+    assert checked["method"]["re_simulation_check"].startswith("not applied")
+    found = _diagnosis(real, axis="x", sim=sim, train_fraction=0.6, validate=None).report
+    assert [e["parameters"] for e in checked["effects"]] == [e["parameters"] for e in found["effects"]]
+
+
 def test_a_coulomb_friction_is_sized_away_from_the_rests():
     """The generator's case 085 of seed 2: a Coulomb friction in one-direction moves with dwells, beside a
     friction that drifts. At the rests the static friction holds whatever force the loop leaves; sized with a

@@ -1378,7 +1378,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
 
 #: parameters (a level, a size) that a correction by re-simulation may move by less than half their value; ``gain``
 #: by less than half of gain − 1
-_SIGNED_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
+_SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
 #: steps of the check by re-simulation, each a simulation and a diagnosis of it
 RE_SIMULATION_STEPS = 3
 
@@ -1414,7 +1414,8 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     found = {key: dict(entry["parameters"]) for key, entry in entries.items()}
     intervals = {key: dict(entry["ci95"]) for key, entry in entries.items()}
     theta, again_at, steps = dict(found), {}, 0
-    offered = {key[0] for key in found} | {e["id"] for e in diagnosis.model_effects if "comment" in e}
+    offered = {key[0] for key in found} | {e["id"] for e in diagnosis.model_effects  # and those chosen for the fit
+                                           if e.get("comment") not in (None, _SIMULATION_MODEL)}
     offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()  # a hump completes a Coulomb level
     try:
         settings, table, controllers = run_from_metadata(sim.metadata)
@@ -1439,7 +1440,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                 if "phase_rad" in step:
                     step["phase_rad"] = (step["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
                 moved_to = {k: theta[key][k] + step[k] for k in values}
-                sizes = {k: values[k] for k in values if k in _SIGNED_PARAMETERS} | (
+                sizes = {k: values[k] for k in values if k in _SIZE_PARAMETERS} | (
                     {"gain": values["gain"] - 1.0} if "gain" in values else {})
                 if all(abs(moved_to[k] - values[k]) < 0.5 * abs(size) for k, size in sizes.items()):
                     theta[key], again_at[key], moved = moved_to, shown, True
