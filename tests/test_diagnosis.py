@@ -744,6 +744,24 @@ def test_against_the_simulation_the_parameters_are_corrected_by_re_simulation():
     assert low <= truth["mass_change"]["dM_kg"] <= high
 
 
+def test_an_effect_the_check_by_re_simulation_finds_made_up_is_no_finding():
+    """The generator's case 083 of seed 2: a mass change alone on s-curves, against --sim. A force gain (1.039) and
+    a Coulomb friction (0.005 N) were accepted beside it; in the runs simulated with them the method finds them
+    again at nearly their found sizes, so the steps drive both towards none (gain 1.003, 0.0005 N). Their force
+    is then under the minimum share, and they are no longer reported: the mass change alone, within 10 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(2)[83])
+    truth = {effect.name: effect.parameters for effect in case.truth}
+    assert set(truth) == {"mass_change"}
+    diagnosis = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6)
+    effects = {e["id"]: e["parameters"] for e in diagnosis.report["effects"]}
+    assert set(effects) == {"mass_change"}
+    assert effects["mass_change"]["dM_kg"] == pytest.approx(truth["mass_change"]["dM_kg"], rel=0.1)
+    assert "no longer reported" in diagnosis.report["method"]["re_simulation_check"]
+    assert "force_gain" not in diagnosis.model_toml() and "coulomb_friction" not in diagnosis.model_toml()
+
+
 def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_make_the_run():
     """A 2 N Coulomb friction on the table's PRBS (holds shorter than the filter passes) is named a force ripple
     (docs/diagnosis.md, Limits). Simulated with that ripple, the run's force command is further from the

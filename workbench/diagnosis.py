@@ -1376,9 +1376,17 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
                      residuals=residuals, notes=notes)
 
 
-#: parameters (a level, a size) that a correction by re-simulation may move by less than half their value; ``gain``
-#: by less than half of gain − 1
+#: parameters (a level, a size) that a correction by re-simulation may not reverse nor grow by half; ``gain``: gain − 1
 _SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
+#: the parameters an effect's force scales with
+_LEVELS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
+
+
+def _size_of(key: str, value: float) -> float:
+    """A parameter's size: gain − 1 for a gain, else the value."""
+    return value - 1.0 if key == "gain" else value
+
+
 #: steps of the check by re-simulation, each a simulation and a diagnosis of it
 RE_SIMULATION_STEPS = 3
 
@@ -1395,9 +1403,10 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     not model: a mass change came out 2–25 % small. A step is taken only where its run's force command is closer
     to the recording's than the simulation's is (else the augmented model does not make the recording's run, and
     a shift found on it says nothing of the recording); an effect not found again keeps the θ it has, and so does
-    one whose θ would lie half a level (or half of gain − 1) or more from p (no small bias: the method is not
-    near linear there). The interval is the found one joined with the found one moved by θ − p (it holds both
-    values). ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the report's
+    one whose θ would reverse a level (or gain − 1) or grow it by half or more (no small bias: the method is not
+    near linear there). An effect whose force at θ falls below :data:`MINIMUM_FORCE_SHARE` of the RMS force
+    command is no longer reported: the method makes it up, finding it at its size in runs that have far less. The
+    interval is the found one joined with the found one moved by θ − p (it holds both values). ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the report's
     ``method.re_simulation_check`` and each effect's ``re_simulation`` say what was done."""
     from workbench.effects import Effect
     from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
@@ -1442,7 +1451,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                 moved_to = {k: theta[key][k] + step[k] for k in values}
                 sizes = {k: values[k] for k in values if k in _SIZE_PARAMETERS} | (
                     {"gain": values["gain"] - 1.0} if "gain" in values else {})
-                if all(abs(moved_to[k] - values[k]) < 0.5 * abs(size) for k, size in sizes.items()):
+                if all(0.0 <= _size_of(k, moved_to[k]) / size < 1.5 for k, size in sizes.items()):
                     theta[key], again_at[key], moved = moved_to, shown, True
                     # settled: the step moves each parameter by less than a quarter of its interval's half-width
                     settled &= all(abs(step[k]) < 0.125 * (high - low) for k, (low, high) in intervals[key].items())
@@ -1459,8 +1468,14 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
             "not applied: no effect was found again, within half its size, in the run simulated with the augmented "
             "model against --sim, or that run's force command was no closer to the recording's than the simulation's")
         return diagnosis
+    threshold = MINIMUM_FORCE_SHARE * method["force_rms_N"]
+    dropped = []
     for key, entry in entries.items():
         values = found[key]
+        shares = [_size_of(k, theta[key][k]) / _size_of(k, v) for k, v in values.items() if k in _LEVELS]
+        if shares and entry["rms_N"] * min(shares) < threshold:
+            dropped.append(key)  # the method makes it up: at its size it is no finding
+            continue
         shift = {k: theta[key][k] - values[k] for k in values}
         entry["ci95"] = {k: [min(low, low + shift[k]), max(high, high + shift[k])]
                          for k, (low, high) in entry["ci95"].items()}
@@ -1470,18 +1485,24 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                                   "model: as found")
     method["re_simulation_check"] = (
         f"{steps} step(s) of the run simulated with the augmented model and diagnosed against --sim: each parameter "
-        "moved by the shift found there (an effect's re_simulation says what was found again)")
-    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(_model_at(diagnosis.model_effects, theta)))
+        "moved by the shift found there (an effect's re_simulation says what was found again)" + (
+            "; no longer reported, their size moving less than the minimum force share once checked: "
+            + ", ".join(key[0] for key in dropped) if dropped else ""))
+    report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
+    model = _model_at(diagnosis.model_effects, theta, dropped)
+    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(model))
 
 
-def _model_at(model_effects: tuple, values: dict) -> list:
+def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
     """``model_effects`` with the parameters of its own effects (no comment: the reported ones, in order) set to
-    ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys)."""
+    ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys), those of ``dropped`` left out."""
     counts, model = {}, []
     for effect in model_effects:
         if "comment" not in effect:
             counts[effect["id"]] = counts.get(effect["id"], -1) + 1
             key = (effect["id"], counts[effect["id"]])
+            if key in dropped:
+                continue
             if key in values:
                 effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
         model.append(effect)
