@@ -1376,8 +1376,8 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
                      residuals=residuals, notes=notes)
 
 
-#: parameters (a level, a size) that a correction by re-simulation may not reverse nor grow by half; ``gain``: gain − 1
-_SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s")
+#: parameters (a level, a size; :func:`_size_of`) that a correction by re-simulation may not reverse nor grow by half
+_SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 #: the parameters an effect's force scales with
 _LEVELS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 
@@ -1406,8 +1406,9 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     one whose θ would reverse a level (or gain − 1) or grow it by half or more (no small bias: the method is not
     near linear there). An effect whose force at θ falls below :data:`MINIMUM_FORCE_SHARE` of the RMS force
     command is no longer reported: the method makes it up, finding it at its size in runs that have far less. The
-    interval is the found one joined with the found one moved by θ − p (it holds both values). ``sim`` recordings the simulator cannot rebuild leave the diagnosis as it is; the report's
-    ``method.re_simulation_check`` and each effect's ``re_simulation`` say what was done."""
+    interval is the found one joined with the found one moved by θ − p (it holds both values). ``sim`` recordings
+    the simulator cannot rebuild leave the diagnosis as it is; the report's ``method.re_simulation_check`` and each
+    effect's ``re_simulation`` say what was done."""
     from workbench.effects import Effect
     from workbench.simulation import RUN_METADATA_KEYS, run_from_metadata, simulate
 
@@ -1428,15 +1429,15 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()  # a hump completes a Coulomb level
     try:
         settings, table, controllers = run_from_metadata(sim.metadata)
-        base = _read_axis(recording, axis, "recording").force
-        nominal_error = _rms(base - _read_axis(sim, axis, "--sim").force)
+        measured = _read_axis(recording, axis, "recording").force
+        nominal_error = _rms(measured - _read_axis(sim, axis, "--sim").force)
         for _ in range(RE_SIMULATION_STEPS):
             added = tuple(Effect(e["id"], dict(e["parameters"]), axis=axis)
                           for e in _model_at(diagnosis.model_effects, theta) if e.get("comment") != _SIMULATION_MODEL)
             rerun = simulate(dataclasses.replace(settings, effects=settings.effects + added), table=table,
                              controllers=controllers)
             force = _read_axis(rerun, axis, "re-simulation").force
-            if force.size != base.size or not _rms(base - force) < nominal_error:
+            if force.size != measured.size or not _rms(measured - force) < nominal_error:
                 break
             seen = _by_occurrence(_diagnosis(rerun, axis=axis, sim=sim, train_fraction=train_fraction, validate=None,
                                              candidates=tuple(offered)).report["effects"])
@@ -1449,9 +1450,8 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                 if "phase_rad" in step:
                     step["phase_rad"] = (step["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
                 moved_to = {k: theta[key][k] + step[k] for k in values}
-                sizes = {k: values[k] for k in values if k in _SIZE_PARAMETERS} | (
-                    {"gain": values["gain"] - 1.0} if "gain" in values else {})
-                if all(0.0 <= _size_of(k, moved_to[k]) / size < 1.5 for k, size in sizes.items()):
+                if all(0.0 <= _size_of(k, moved_to[k]) / _size_of(k, v) < 1.5
+                       for k, v in values.items() if k in _SIZE_PARAMETERS):
                     theta[key], again_at[key], moved = moved_to, shown, True
                     # settled: the step moves each parameter by less than a quarter of its interval's half-width
                     settled &= all(abs(step[k]) < 0.125 * (high - low) for k, (low, high) in intervals[key].items())
@@ -1465,8 +1465,9 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         return diagnosis
     if not steps:
         method["re_simulation_check"] = (
-            "not applied: no effect was found again, within half its size, in the run simulated with the augmented "
-            "model against --sim, or that run's force command was no closer to the recording's than the simulation's")
+            "not applied: no effect was found again in the run simulated with the augmented model against --sim "
+            "without its correction reversing it or growing it by half, or that run's force command was no closer "
+            "to the recording's than the simulation's")
         return diagnosis
     threshold = MINIMUM_FORCE_SHARE * method["force_rms_N"]
     dropped = []
@@ -1481,8 +1482,8 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                          for k, (low, high) in entry["ci95"].items()}
         entry["parameters"] = theta[key]
         entry["re_simulation"] = ({"found": values, "found_again_last": again_at[key]} if key in again_at else
-                                  "not found again, within half its size, in the run simulated with the augmented "
-                                  "model: as found")
+                                  "not found again in the runs simulated with the augmented model without its "
+                                  "correction reversing it or growing it by half: as found")
     method["re_simulation_check"] = (
         f"{steps} step(s) of the run simulated with the augmented model and diagnosed against --sim: each parameter "
         "moved by the shift found there (an effect's re_simulation says what was found again)" + (
@@ -1496,15 +1497,15 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
 def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
     """``model_effects`` with the parameters of its own effects (no comment: the reported ones, in order) set to
     ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys), those of ``dropped`` left out."""
-    counts, model = {}, []
+    own = _by_occurrence([e for e in model_effects if "comment" not in e])
+    key_of = {id(effect): key for key, effect in own.items()}
+    model = []
     for effect in model_effects:
-        if "comment" not in effect:
-            counts[effect["id"]] = counts.get(effect["id"], -1) + 1
-            key = (effect["id"], counts[effect["id"]])
-            if key in dropped:
-                continue
-            if key in values:
-                effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
+        key = key_of.get(id(effect))
+        if key in dropped:
+            continue
+        if key in values:
+            effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
         model.append(effect)
     return model
 
