@@ -297,7 +297,9 @@ def test_foreign_spring_with_its_rest_position_away_from_the_mean():
 def test_foreign_load_beside_a_spring_is_its_rest_position():
     # k (x − x0) + F = k (x − (x0 − F/k)): no data tells a load beside a spring from its rest position, so a
     # load chosen before the spring (whose candidate is then the slope alone) becomes the spring's rest position
-    from workbench.diagnosis import Term, _fit, _load_into_spring, _rows, prepare
+    from workbench.diagnosis import prepare
+    from workbench.diagnosis.regression import _fit
+    from workbench.diagnosis.terms import Term, _load_into_spring, _rows
 
     t, x = _two_sines()
     k, x0, load = 40.0, 0.012, 5.0
@@ -587,7 +589,8 @@ def test_a_column_the_nominal_model_already_holds_is_not_a_term():
     Where the motion departs a little from a sine, the slope can still pass the other tests, on whatever it fits
     (on seed 1 of the blind suite it came out at 81 N/m and took a load's place); it is not accepted. On two
     sines of like size the same spring is."""
-    from workbench.diagnosis import Term, _baseline, _trial
+    from workbench.diagnosis.selection import _baseline, _trial
+    from workbench.diagnosis.terms import Term
 
     for second, accepted in ((0.0001, False), (0.004, True)):  # the design holds 99.7 % and 45 % of the slope
         t = np.arange(6000) / 500.0
@@ -767,7 +770,7 @@ def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_mak
     (docs/diagnosis.md, Limits). Simulated with that ripple, the run's force command is further from the
     recording's than the simulation's is: the model does not make the recording's run, so a shift found on it
     says nothing, and the parameters stay as found (one step would have grown the ripple 36 %)."""
-    from workbench.diagnosis import _diagnosis
+    from workbench.diagnosis.analysis import _diagnosis
 
     common = dict(experiment="prbs", controller="pid", duration_s=15.0)
     sim = simulate(SimulationSettings(**common))
@@ -813,7 +816,7 @@ def test_a_step_time_searched_over_the_run_is_tested_at_the_supremums_critical_v
     (300 draws each of white noise and of an AR(1) with ρ = 0.6) the 99 % χ²(1) point with a Newey–West variance
     took a step 39 % and 51 % of the time; the supremum's critical value with the least-squares variance scaled
     by the autocorrelation time, 0.7 % and 4 %. A step of half the noise's RMS at 4 s of 10 s still stands out."""
-    from workbench.diagnosis import _change_point, _sup_wald_critical
+    from workbench.diagnosis.terms import _change_point, _sup_wald_critical
 
     assert _sup_wald_critical(0.01, 0.99) == pytest.approx(14.4, abs=0.1)  # a χ²(1) point would be 6.63
     rng = np.random.default_rng(7)
@@ -837,7 +840,8 @@ def test_a_mass_change_that_leaves_no_mass_or_a_gain_that_reverses_the_force_is_
     """Against --sim, a force gain and a mass change nearly collinear can pair up in opposite directions (blind
     seed 4 case 083 gave a gain of 0.40 beside dM = −4.5 kg of a 4.3 kg axis); the simulator's catalogue has
     neither a mass ≤ 0 nor a gain ≤ 0."""
-    from workbench.diagnosis import Term, _physical
+    from workbench.diagnosis.selection import _physical
+    from workbench.diagnosis.terms import Term
 
     column = np.zeros((10, 1))
     mass = Term("mass_change", column, lambda c, _: {"dM_kg": 4.3 * c[0]}, "", "")  # in units of the 4.3 kg
@@ -885,7 +889,8 @@ def test_a_ripple_refined_against_the_edge_of_another_ripples_band_is_its_side_b
     """A ripple's period is refined by least squares, but not to within the spectrum's resolution of another
     ripple's: a candidate whose least error lies at the edge of that band is the other's side band (an error of
     the other's period or size leaves one), not a ripple of its own, and says so; a ripple of its own is not."""
-    from workbench.diagnosis import _refine_ripple, _ripple_term, _rows, prepare
+    from workbench.diagnosis import prepare
+    from workbench.diagnosis.terms import _refine_ripple, _ripple_term, _rows
 
     t, x = _two_sines()
     period, own_period = 5e-3, 3.5e-3

@@ -1,0 +1,111 @@
+"""The result of a diagnosis (:class:`Diagnosis`), its augmented model file, and the report's numbers made JSON-ready."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """The result of :func:`diagnose`: ``report`` (JSON-compatible), the residuals before and after
+    (``residuals``: name -> (t s, residual N) on the held-out rows and the training rows) and the
+    augmented model (:meth:`model_toml`)."""
+
+    report: dict
+    axis: str
+    nominal_axis: dict
+    model_effects: tuple
+    residuals: dict
+    notes: tuple = ()
+    generic_rate_hz: float | None = None
+
+    def model_toml(self) -> str:
+        """The augmented model file (docs/model-file.md): the nominal mass and viscous friction of the axis
+        and every accepted effect (ambiguous terms as chosen, with a comment). A foreign axis (not this
+        table) becomes a generic axis in the units of its force command (``command_gain = 1``) at its rate."""
+        lines = ["# augmented model written by workbench diagnose (docs/diagnosis.md)"]
+        lines += [f"# {note}" for note in self.notes]
+        lines.append(f"[axes.{self.axis}]")
+        if self.generic_rate_hz is not None:
+            lines += ['kind = "generic"', f"mass_kg = {_toml_number(self.nominal_axis['moving_mass_kg'])}",
+                      f"viscous_N_s_per_m = {_toml_number(self.nominal_axis['viscous_friction_N_s_per_m'])}",
+                      "command_gain = 1.0", f"rate_hz = {_toml_number(self.generic_rate_hz)}"]
+        for key, value in ({} if self.generic_rate_hz is not None else self.nominal_axis).items():
+            lines.append(f"{key} = {_toml_number(value)}")
+        for effect in self.model_effects:
+            lines.append("")
+            if effect.get("comment"):
+                lines.append(f"# {effect['comment']}")
+            lines.append("[[effects]]")
+            lines.append(f'name = "{effect["id"]}"')
+            lines.append(f'axis = "{self.axis}"')
+            for key, value in effect["parameters"].items():
+                lines.append(f"{key} = {_toml_number(value)}")
+        return "\n".join(lines) + "\n"
+
+
+def _toml_number(value: float) -> str:
+    return repr(float(value))
+
+
+def _nominal_report(info, coefficients, covariance, names, data, paired=False) -> tuple:
+    errors = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+    if paired:
+        report = {"source": "simulation metadata; the simulation's own residual subtracted sample by sample",
+                  "moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"],
+                  "force_gain": info["gain"], "lag_s": None,
+                  "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}
+        return report, {"moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"]}
+    lag_index = names.index("lag") if "lag" in names else None
+    if info is None:
+        mass, viscous = float(coefficients[0]), float(coefficients[1])
+        lag = float(coefficients[lag_index] / mass) if lag_index is not None else None
+        report = {"source": "refitted (mass and viscous friction in the units of the force command)",
+                  "moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous, "lag_s": lag,
+                  "ci95": {"moving_mass_kg": [mass - 1.96 * errors[0], mass + 1.96 * errors[0]],
+                           "viscous_friction_N_s_per_m": [viscous - 1.96 * errors[1], viscous + 1.96 * errors[1]]},
+                  "period_s": data.period_s}
+        return report, {"moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous}
+    lag = float(coefficients[lag_index] / info["mass"])
+    report = {"source": "simulation metadata", "moving_mass_kg": info["mass"],
+              "viscous_friction_N_s_per_m": info["viscous"], "force_gain": info["gain"], "lag_s": lag,
+              "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}
+    return report, {"moving_mass_kg": info["mass"], "viscous_friction_N_s_per_m": info["viscous"]}
+
+
+def _model_parameters(name: str, values: dict) -> dict:
+    """Parameters as the simulator accepts them (signs folded into the phase, bounds respected)."""
+    values = dict(values)
+    if name == "force_ripple" and values["amplitude_N"] < 0:
+        values["amplitude_N"] = -values["amplitude_N"]
+        values["phase_rad"] += math.pi
+    if name in ("coulomb_friction", "stribeck_friction"):
+        values["Fc_N"] = max(values["Fc_N"], 0.0)
+    if name == "stribeck_friction":
+        values["Fs_N"] = max(values["Fs_N"], values["Fc_N"])
+    if name == "position_spring":
+        values["k_N_per_m"] = max(values["k_N_per_m"], 0.0)
+    if name == "command_delay":
+        values["delay_s"] = max(values["delay_s"], 0.0)
+    if name == "step_disturbance":
+        values["t_s"] = max(values["t_s"], 0.0)
+    if name == "force_gain":
+        values["gain"] = max(values["gain"], 1e-6)
+    return values
+
+
+def _clean(value):
+    """JSON-compatible: numpy scalars to floats, NaN to None."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
