@@ -76,6 +76,15 @@ def test_workbench_imports_no_io_library():
     assert result.stdout.strip() == "[]", result.stderr
 
 
+def test_every_package_of_the_source_tree_is_in_the_distribution():
+    import tomllib
+    root = Path(__file__).resolve().parents[1]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    on_disk = {".".join(init.parent.relative_to(root).parts) for top in listed if "." not in top
+               for init in (root / top).rglob("__init__.py")}
+    assert on_disk == listed
+
+
 def test_demo_prints_the_results_table(tmp_path):
     target = tmp_path / "demo.json"
     folder = tmp_path / "runs"
