@@ -1,5 +1,6 @@
 """Diagnosis speed: the EMPS recording (goal 5 s) and 60 s two-axis simulated recordings (goal 10 s), one of them
-checked by re-simulation against its --sim (the issue's goal holds for the whole diagnosis); prints a table."""
+checked by re-simulation against its --sim, the foreign one at a lower cut-off (the issue's goal holds for the
+whole diagnosis, its checks included); prints a table."""
 import sys
 import tempfile
 import time
@@ -34,7 +35,7 @@ def main() -> None:
     diagnose(real, sim=sim)
     rows.append(("60 s two-axis simulation, --sim", time.perf_counter() - start, 10.0))
     start = time.perf_counter()
-    diagnose(real)
+    foreign = diagnose(real).report
     rows.append(("60 s two-axis simulation, foreign", time.perf_counter() - start, 10.0))
     # a circle, where the friction is found and the check by re-simulation is applied (a second diagnosis)
     sim = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=60.0))
@@ -43,6 +44,7 @@ def main() -> None:
     start = time.perf_counter()
     checked = diagnose(real, sim=sim).report
     rows.append(("60 s two-axis circle, --sim, re-simulated", time.perf_counter() - start, 10.0))
+    print(f"foreign: {foreign['method']['cutoff_check']}")
     print(f"circle: {checked['method']['re_simulation_check']}")
     print(f"{'case':40s} {'time s':>8s} {'goal s':>8s} {'goal/time':>10s}")
     for name, seconds, goal in rows:

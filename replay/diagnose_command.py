@@ -99,6 +99,8 @@ def _summary(report: dict) -> None:
     method = report["method"]
     if "re_simulation_check" in method:
         print(f"  parameters checked by re-simulation: {method['re_simulation_check']}")
+    if "cutoff_check" in method:
+        print(f"  intervals checked at a lower cut-off: {method['cutoff_check']}")
     if method["filled_samples"]:
         print(f"  note: {method['filled_samples']} samples lost in capture (holes in the time stamps) filled in by "
               f"interpolation; {method['rows_left_out_near_holes']} rows near the holes of more than "

@@ -781,6 +781,32 @@ def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_mak
     assert [e["parameters"] for e in checked["effects"]] == [e["parameters"] for e in found["effects"]]
 
 
+def test_without_the_simulation_the_intervals_hold_the_estimates_at_a_lower_cutoff():
+    """The generator's cases 039 of seed 5 (a Coulomb friction beside a spring, the friction drifting) and 076 of
+    seed 2 (a Coulomb friction), diagnosed without --sim: the HAC interval of Fc missed the truth (Fc 3.6 % and
+    4.9 % off), since the filter biases the estimate by more than its scatter. Diagnosed again at a cut-off half an
+    octave lower, Fc moves; the interval joined with itself moved by that shift holds the truth, and the
+    parameters stay as found."""
+    from workbench.concealed import blind, build_case, case_specs
+    from workbench.diagnosis.analysis import _diagnosis
+
+    for seed, index in ((5, 39), (2, 76)):
+        case = build_case(case_specs(seed)[index])
+        true = {effect.name: effect.command_units for effect in case.truth}["coulomb_friction"]["Fc_N"]
+        recording = blind(case.recording)
+        found = {e["id"]: e for e in _diagnosis(recording, axis=case.axis, sim=None, train_fraction=0.6,
+                                                 validate=None).report["effects"]}["coulomb_friction"]
+        report = diagnose(recording, axis=case.axis, train_fraction=0.6).report
+        checked = {e["id"]: e for e in report["effects"]}["coulomb_friction"]
+        low, high = found["ci95"]["Fc_N"]
+        assert not low <= true <= high
+        low, high = checked["ci95"]["Fc_N"]
+        assert low <= true <= high
+        assert low <= checked["at_lower_cutoff"]["Fc_N"] <= high and low <= checked["parameters"]["Fc_N"] <= high
+        assert checked["parameters"] == found["parameters"]
+        assert "found again at a filter cut-off" in report["method"]["cutoff_check"]
+
+
 def test_a_coulomb_friction_is_sized_away_from_the_rests():
     """The generator's case 085 of seed 2: a Coulomb friction in one-direction moves with dwells, beside a
     friction that drifts. At the rests the static friction holds whatever force the loop leaves; sized with a

@@ -19,7 +19,9 @@ What remains is described as unexplained residual (frequency, position, velocity
 With a ``--sim`` of the same run, the simulation's own residual is subtracted sample by sample when that
 predicts the held-out force better than the fitted nominal lag; a chosen ripple's period is refined by
 least squares. Against a ``--sim`` the simulator can rebuild, the reported parameters are corrected by the
-shift the method makes on that run simulated again with them (:mod:`workbench.diagnosis.re_simulation`).
+shift the method makes on that run simulated again with them (:mod:`workbench.diagnosis.re_simulation`); without
+a ``--sim``, the intervals are widened by the shift a lower filter cut-off makes
+(:mod:`workbench.diagnosis.cutoff_check`).
 
 Signs follow the plant, ``M dv/dt = g·F − B v + f_effects``: the force command is
 ``F = (M a + B v − f_effects)/g``, so a ``load_force`` F_N appears in the command as ``−F_N`` and a
@@ -29,8 +31,9 @@ The package, in the order its modules build on each other: :mod:`~workbench.diag
 squares, HAC covariance), :mod:`~workbench.diagnosis.data` (an axis made ready), :mod:`~workbench.diagnosis.terms`
 (the candidates), :mod:`~workbench.diagnosis.ambiguity`, :mod:`~workbench.diagnosis.selection`,
 :mod:`~workbench.diagnosis.report` (the result), :mod:`~workbench.diagnosis.locate` (where a residual lives, what
-is unexplained), :mod:`~workbench.diagnosis.analysis` (one diagnosis), :mod:`~workbench.diagnosis.re_simulation`
-(the check) and :mod:`~workbench.diagnosis.pipeline` (:func:`diagnose`: the analysis, then the check).
+is unexplained), :mod:`~workbench.diagnosis.analysis` (one diagnosis), its checks
+:mod:`~workbench.diagnosis.re_simulation` and :mod:`~workbench.diagnosis.cutoff_check`, and
+:mod:`~workbench.diagnosis.pipeline` (:func:`diagnose`: the analysis, then a check).
 """
 from workbench.diagnosis.analysis import CANDIDATES
 from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE

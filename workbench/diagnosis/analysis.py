@@ -71,9 +71,10 @@ def _known_effect_force(name: str, values: dict, data: KinematicData, floor: flo
     return -force_along(name, values, data.x, data.v, data.t, _sign(data.v, floor))
 
 
-def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, candidates=None) -> Diagnosis:
-    """:func:`diagnose` without the check by re-simulation; ``candidates``, ids, those the selection offers (None:
-    the whole catalogue)."""
+def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, candidates=None,
+               cutoff_share: float = 1.0) -> Diagnosis:
+    """:func:`diagnose` without its checks; ``candidates``, ids, those the selection offers (None: the whole
+    catalogue); ``cutoff_share`` times the filter cut-off the data call for is the one used."""
     if not isinstance(axis, str):
         raise InputError(f"--axis must be a name like x or y, got {axis!r}")
     if not (isinstance(train_fraction, (int, float)) and 0.1 <= train_fraction <= 0.95):
@@ -83,7 +84,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     nyquist_cutoff = real.cutoff_hz
     # refitted, the nominal coefficients take the bias of the noise the loop answers; against --sim they are the
     # simulation's, whose run answers its own noise alike
-    cutoff = _noise_cutoff(real) if sim is None else real.cutoff_hz
+    cutoff = cutoff_share * (_noise_cutoff(real) if sim is None else real.cutoff_hz)
     if cutoff < real.cutoff_hz:
         real = _filtered(samples, cutoff)
     held = prepare(validate, axis, what="--validate", cutoff_hz=cutoff) if validate is not None else None
@@ -418,6 +419,14 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     return Diagnosis(report=_clean(report), axis=axis, nominal_axis=nominal_axis, model_effects=tuple(model_effects),
                      generic_rate_hz=1.0 / real.period_s if foreign else None,
                      residuals=residuals, notes=notes)
+
+
+def _offered_again(diagnosis: Diagnosis) -> set:
+    """The candidates a check diagnoses again with: the reported effects, those chosen for the fit of an ambiguity,
+    and a Coulomb level beside a Stribeck hump (which completes one)."""
+    offered = {entry["id"] for entry in diagnosis.report["effects"]}
+    offered |= {e["id"] for e in diagnosis.model_effects if e.get("comment") not in (None, _SIMULATION_MODEL)}
+    return offered | ({"coulomb_friction"} if "stribeck_friction" in offered else set())
 
 
 def _nominal_known(info: dict, data: KinematicData, floor: float) -> np.ndarray:

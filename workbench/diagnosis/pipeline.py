@@ -1,8 +1,9 @@
-"""The diagnosis as a user runs it: the analysis, then, against a ``--sim`` the simulator can rebuild, the check
-by re-simulation."""
+"""The diagnosis as a user runs it: the analysis, then its check: by re-simulation against a ``--sim`` the simulator
+can rebuild, at a lower filter cut-off without one."""
 from __future__ import annotations
 
 from workbench.diagnosis.analysis import _diagnosis
+from workbench.diagnosis.cutoff_check import _checked_at_a_lower_cutoff
 from workbench.diagnosis.re_simulation import _checked_by_re_simulation
 from workbench.diagnosis.report import Diagnosis
 
@@ -25,7 +26,11 @@ def diagnose(recording, *, axis: str = "x", sim=None, train_fraction: float = 0.
     constant position) or an argument is out of range.
 
     Against a ``sim`` the simulator can rebuild (a ``workbench simulate`` recording), the reported parameters are
-    checked by re-simulation (:func:`workbench.diagnosis.re_simulation._checked_by_re_simulation`).
+    checked by re-simulation (:func:`workbench.diagnosis.re_simulation._checked_by_re_simulation`); without a
+    ``sim``, the intervals are widened by the shift a lower filter cut-off makes
+    (:func:`workbench.diagnosis.cutoff_check._checked_at_a_lower_cutoff`).
     """
     diagnosis = _diagnosis(recording, axis=axis, sim=sim, train_fraction=train_fraction, validate=validate)
-    return _checked_by_re_simulation(diagnosis, recording, sim, axis, train_fraction) if sim is not None else diagnosis
+    if sim is not None:
+        return _checked_by_re_simulation(diagnosis, recording, sim, axis, train_fraction)
+    return _checked_at_a_lower_cutoff(diagnosis, recording, axis, train_fraction, validate)

@@ -5,24 +5,14 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE, _SIMULATION_MODEL, _diagnosis
+from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE, _SIMULATION_MODEL, _diagnosis, _offered_again
 from workbench.diagnosis.data import _read_axis
 from workbench.diagnosis.regression import _rms
-from workbench.diagnosis.report import Diagnosis, _model_parameters
+from workbench.diagnosis.report import _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_parameters, _size_of
 from workbench.errors import InputError
 
-
-#: parameters (a level, a size; :func:`_size_of`) that a correction by re-simulation may not reverse nor grow by half
-_SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 #: the parameters an effect's force scales with
 _LEVELS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
-
-
-def _size_of(key: str, value: float) -> float:
-    """A parameter's size: gain − 1 for a gain, else the value."""
-    return value - 1.0 if key == "gain" else value
-
-
 #: steps of the check by re-simulation, each a simulation and a diagnosis of it
 RE_SIMULATION_STEPS = 3
 
@@ -60,9 +50,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     found = {key: dict(entry["parameters"]) for key, entry in entries.items()}
     intervals = {key: dict(entry["ci95"]) for key, entry in entries.items()}
     theta, again_at, steps = dict(found), {}, 0
-    offered = {key[0] for key in found} | {e["id"] for e in diagnosis.model_effects  # and those chosen for the fit
-                                           if e.get("comment") not in (None, _SIMULATION_MODEL)}
-    offered |= {"coulomb_friction"} if "stribeck_friction" in offered else set()  # a hump completes a Coulomb level
+    offered = _offered_again(diagnosis)
     try:
         settings, table, controllers = run_from_metadata(sim.metadata)
         measured = _read_axis(recording, axis, "recording").force
@@ -144,12 +132,3 @@ def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
             effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
         model.append(effect)
     return model
-
-
-def _by_occurrence(effects: list) -> dict:
-    """``{(id, n): effect}`` in order, n counting the effects of the same id before it (two ripples, say)."""
-    keyed, counts = {}, {}
-    for effect in effects:
-        counts[effect["id"]] = counts.get(effect["id"], -1) + 1
-        keyed[(effect["id"], counts[effect["id"]])] = effect
-    return keyed

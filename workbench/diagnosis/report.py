@@ -109,3 +109,21 @@ def _clean(value):
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+#: parameters that are a level or a size (:func:`_size_of`): a check may not reverse them
+_SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
+
+
+def _size_of(key: str, value: float) -> float:
+    """A parameter's size: gain − 1 for a gain, else the value."""
+    return value - 1.0 if key == "gain" else value
+
+
+def _by_occurrence(effects: list) -> dict:
+    """``{(id, n): effect}`` in order, n counting the effects of the same id before it (two ripples, say)."""
+    keyed, counts = {}, {}
+    for effect in effects:
+        counts[effect["id"]] = counts.get(effect["id"], -1) + 1
+        keyed[(effect["id"], counts[effect["id"]])] = effect
+    return keyed
