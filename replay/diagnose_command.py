@@ -17,8 +17,11 @@ def register(commands) -> None:
         description="Inverse dynamics of one axis (force command = M a + B v + effects) against a nominal model: "
                     "the simulation's (--sim) or mass and viscous friction refitted; candidate effects of the "
                     "catalogue are accepted only when they improve the held-out fit and an information criterion, "
-                    "exceed their Newey-West 95 % interval and move at least 2 % of the RMS force. Writes the "
-                    "report as JSON and, with --model-out, an augmented model file for workbench simulate --model.")
+                    "exceed their Newey-West 95 % interval and move at least 2 % of the RMS force. Then checked: "
+                    "against a --sim that workbench simulate made, each parameter corrected by the shift the "
+                    "method makes on the run simulated again with it; without --sim, each interval widened by the "
+                    "shift a lower filter cut-off makes. Writes the report as JSON and, with --model-out, an "
+                    "augmented model file for workbench simulate --model (docs/diagnosis.md).")
     diagnose.add_argument("file", type=Path, metavar="REAL.mcap", help="recording with axis/pos and axis/force_cmd")
     diagnose.add_argument("--sim", type=Path, metavar="SIM.mcap", help="simulation of the same experiment (its model is the nominal)")
     diagnose.add_argument("--axis", default="x", help="axis to diagnose (default x)")

@@ -102,9 +102,12 @@ def results():
 
 def test_independent_sweep(results):
     counted, found, null_false, nulls, checks, failures, beside = {}, {}, 0, 0, 0, 0, 0
-    lines = [f"{'#':>3s} {'effect':18s} {'motion':10s} {'rate':>6s} reported / parameter errors (× tolerance)"]
+    covered = intervals = 0  # checked parameters whose truth lies within the reported 95 % interval
+    lines = [f"{'#':>3s} {'effect':18s} {'motion':10s} {'rate':>6s} reported / parameter errors (× tolerance; * the "
+             "truth outside the reported 95 % interval)"]
     for index, effect, truth, kind, rate, travel, report in results:
         reported = {e["id"]: e["parameters"] for e in report["effects"]}
+        reported_ci = {e["id"]: e.get("ci95", {}) for e in report["effects"]}
         notes = []
         if effect is None:
             nulls += 1
@@ -118,7 +121,13 @@ def test_independent_sweep(results):
                     error = _error(key, reported[effect][key], true, travel, rate)
                     checks += 1
                     failures += not error <= 1.0
-                    notes.append(f"{key} {error:.2f}")
+                    outside = ""
+                    if key in reported_ci[effect]:
+                        low, high = reported_ci[effect][key]
+                        intervals += 1
+                        covered += low <= true <= high
+                        outside = "" if low <= true <= high else "*"
+                    notes.append(f"{key} {error:.2f}{outside}")
         lines.append(f"{index:3d} {str(effect):18s} {kind:10s} {rate:6g} {','.join(reported) or '-'} {' '.join(notes)}")
     lines.append("")
     for effect in EFFECTS[1:]:
@@ -128,7 +137,8 @@ def test_independent_sweep(results):
                      f"/{sum(counted.get((effect, k), 0) for k in ('moves', 'multisine', 'triangle'))} ({per_kind})")
     total, hits = sum(counted.values()), sum(found.values())
     lines.append(f"recall {hits}/{total} = {hits / total:.3f}; null recordings with an effect: {null_false}/{nulls}; "
-                 f"parameters within tolerance: {checks - failures}/{checks}; effects reported beside the truth: {beside}")
+                 f"parameters within tolerance: {checks - failures}/{checks}; effects reported beside the truth: {beside}; "
+                 f"truth within the reported 95 % interval: {covered}/{intervals}")
     text = "\n".join(lines)
     print("\n" + text)
     assert null_false == 0, text
