@@ -807,6 +807,39 @@ def test_without_the_simulation_the_intervals_hold_the_estimates_at_a_lower_cuto
         assert "found again at a filter cut-off" in report["method"]["cutoff_check"]
 
 
+def test_an_effect_whose_interval_the_lower_cutoff_widens_across_zero_is_no_finding(monkeypatch):
+    """Where the estimate at the lower cut-off lies near zero (here made so: the Coulomb level found there a
+    thousandth of the recording's, beside an unchanged load), the widened interval of the level holds zero: the
+    effect is no larger than its interval, so it is no longer reported nor in the model; the load stays, its
+    interval as found."""
+    import dataclasses
+
+    import workbench.diagnosis.cutoff_check as cutoff_check
+    from workbench.diagnosis.analysis import _diagnosis
+
+    run = _generic_friction_run("pid", Effect("coulomb_friction", {"Fc_N": 2.0}))
+    run = dataclasses.replace(run, channels={name: dataclasses.replace(
+        channel, signals={key: (values + 1.5 if key == "x/force_cmd" else values)
+                          for key, values in channel.signals.items()}) for name, channel in run.channels.items()})
+    found = _diagnosis(run, axis="x", sim=None, train_fraction=0.6, validate=None)
+    assert {e["id"] for e in found.report["effects"]} == {"coulomb_friction", "load_force"}
+
+    def at_the_lower_cutoff(*args, **kwargs):
+        again = _diagnosis(*args, **{**kwargs, "cutoff_share": 1.0})
+        for entry in again.report["effects"]:
+            if entry["id"] == "coulomb_friction":
+                entry["parameters"] = {"Fc_N": 1e-3 * entry["parameters"]["Fc_N"]}
+        return again
+    monkeypatch.setattr(cutoff_check, "_diagnosis", at_the_lower_cutoff)
+    checked = diagnose(run, axis="x", train_fraction=0.6)
+    assert [e["id"] for e in checked.report["effects"]] == ["load_force"]
+    load = checked.report["effects"][0]
+    found_load = {e["id"]: e for e in found.report["effects"]}["load_force"]
+    assert load["ci95"]["F_N"] == pytest.approx(found_load["ci95"]["F_N"])
+    assert "no longer reported" in checked.report["method"]["cutoff_check"]
+    assert "coulomb_friction" not in checked.model_toml() and "load_force" in checked.model_toml()
+
+
 def test_a_coulomb_friction_is_sized_away_from_the_rests():
     """The generator's case 085 of seed 2: a Coulomb friction in one-direction moves with dwells, beside a
     friction that drifts. At the rests the static friction holds whatever force the loop leaves; sized with a

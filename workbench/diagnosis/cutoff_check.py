@@ -2,10 +2,11 @@
 makes when the diagnosis is run again with the filter's cut-off half an octave lower."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from workbench.diagnosis.analysis import _diagnosis, _offered_again
-from workbench.diagnosis.report import _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _size_of
+from workbench.diagnosis.report import _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_at, _size_of
 from workbench.errors import InputError
 
 #: the check's filter cut-off, as a share of the diagnosis's own: half an octave lower
@@ -23,8 +24,9 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
     truth lay outside 12 % of those intervals; see docs/diagnosis.md, step 12). The recording is diagnosed again at
     the lower cut-off with the reported effects alone as candidates; where an effect is found again with no level
     reversed, its interval becomes the union of the interval and the interval moved by the shift, so it holds both
-    estimates. The parameters stay as found. The report's ``method.cutoff_check`` and each effect's
-    ``at_lower_cutoff`` say what was done."""
+    estimates. The parameters stay as found. An effect whose every level's interval, so widened, holds zero (gain − 1
+    for a gain) is no longer reported, nor in the model: it is no larger than its interval. The report's
+    ``method.cutoff_check`` and each effect's ``at_lower_cutoff`` say what was done."""
     report = diagnosis.report
     method = report["method"]
     if not report["effects"]:
@@ -37,8 +39,9 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
         method["cutoff_check"] = f"skipped: the recording could not be diagnosed at the lower cut-off ({error})"
         return diagnosis
     seen = _by_occurrence(again.report["effects"])
-    widened = 0
-    for key, entry in _by_occurrence(report["effects"]).items():
+    widened, dropped = 0, []
+    entries = _by_occurrence(report["effects"])
+    for key, entry in entries.items():
         values = entry["parameters"]
         shown = seen.get(key, {}).get("parameters")
         if shown is None or set(shown) != set(values) or any(
@@ -52,8 +55,17 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
                          for k, (low, high) in entry["ci95"].items()}
         entry["at_lower_cutoff"] = shown
         widened += 1
+        levels = [_size_of(k, low) * _size_of(k, high) for k, (low, high) in entry["ci95"].items() if k in _LEVELS]
+        if levels and all(product <= 0 for product in levels):
+            dropped.append(key)
     method["cutoff_check"] = (
         f"{widened} of {len(report['effects'])} effect(s) found again at a filter cut-off of "
         f"{again.report['method']['cutoff_hz']:.3g} Hz (against {method['cutoff_hz']:.3g} Hz): their intervals "
-        "hold the estimates at both (an effect's at_lower_cutoff gives the one there)")
-    return diagnosis
+        "hold the estimates at both (an effect's at_lower_cutoff gives the one there)" + (
+            "; no longer reported, their levels' intervals so widened holding zero: "
+            + ", ".join(key[0] for key in dropped) if dropped else ""))
+    if not dropped:
+        return diagnosis
+    report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
+    return dataclasses.replace(diagnosis, report=report,
+                               model_effects=tuple(_model_at(diagnosis.model_effects, {}, dropped)))

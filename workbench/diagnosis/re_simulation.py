@@ -8,11 +8,9 @@ import math
 from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE, _SIMULATION_MODEL, _diagnosis, _offered_again
 from workbench.diagnosis.data import _read_axis
 from workbench.diagnosis.regression import _rms
-from workbench.diagnosis.report import _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_parameters, _size_of
+from workbench.diagnosis.report import _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_at, _size_of
 from workbench.errors import InputError
 
-#: the parameters an effect's force scales with
-_LEVELS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 #: steps of the check by re-simulation, each a simulation and a diagnosis of it
 RE_SIMULATION_STEPS = 3
 
@@ -116,19 +114,3 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
     report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
     model = _model_at(diagnosis.model_effects, theta, dropped)
     return dataclasses.replace(diagnosis, report=report, model_effects=tuple(model))
-
-
-def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
-    """``model_effects`` with the parameters of its own effects (no comment: the reported ones, in order) set to
-    ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys), those of ``dropped`` left out."""
-    own = _by_occurrence([e for e in model_effects if "comment" not in e])
-    key_of = {id(effect): key for key, effect in own.items()}
-    model = []
-    for effect in model_effects:
-        key = key_of.get(id(effect))
-        if key in dropped:
-            continue
-        if key in values:
-            effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
-        model.append(effect)
-    return model

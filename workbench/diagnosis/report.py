@@ -111,6 +111,8 @@ def _clean(value):
     return value
 
 
+#: the parameters an effect's force scales with
+_LEVELS = ("Fc_N", "Fs_N", "amplitude_N", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 #: parameters that are a level or a size (:func:`_size_of`): a check may not reverse them
 _SIZE_PARAMETERS = ("Fc_N", "Fs_N", "vs_m_s", "amplitude_N", "period_m", "F_N", "k_N_per_m", "dM_kg", "delay_s", "gain")
 
@@ -127,3 +129,19 @@ def _by_occurrence(effects: list) -> dict:
         counts[effect["id"]] = counts.get(effect["id"], -1) + 1
         keyed[(effect["id"], counts[effect["id"]])] = effect
     return keyed
+
+
+def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
+    """``model_effects`` with the parameters of its own effects (no comment: the reported ones, in order) set to
+    ``values`` (``{(id, n): {name: value}}``, :func:`_by_occurrence`'s keys), those of ``dropped`` left out."""
+    own = _by_occurrence([e for e in model_effects if "comment" not in e])
+    key_of = {id(effect): key for key, effect in own.items()}
+    model = []
+    for effect in model_effects:
+        key = key_of.get(id(effect))
+        if key in dropped:
+            continue
+        if key in values:
+            effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
+        model.append(effect)
+    return model
