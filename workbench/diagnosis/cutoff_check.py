@@ -2,11 +2,9 @@
 makes when the diagnosis is run again with the filter's cut-off half an octave lower."""
 from __future__ import annotations
 
-import dataclasses
-import math
-
 from workbench.diagnosis.analysis import _diagnosis, _offered_again
-from workbench.diagnosis.report import _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_at, _size_of
+from workbench.diagnosis.report import (
+    _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _difference, _joined_with_shift, _size_of, _with_effects)
 from workbench.errors import InputError
 
 #: the check's filter cut-off, as a share of the diagnosis's own: half an octave lower
@@ -48,11 +46,7 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
                 _size_of(k, shown[k]) * _size_of(k, v) <= 0 for k, v in values.items() if k in _SIZE_PARAMETERS):
             entry["at_lower_cutoff"] = "not found again, or found with a level reversed: the interval as found"
             continue
-        shift = {k: shown[k] - values[k] for k in values}
-        if "phase_rad" in shift:
-            shift["phase_rad"] = (shift["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
-        entry["ci95"] = {k: [min(low, low + shift[k]), max(high, high + shift[k])]
-                         for k, (low, high) in entry["ci95"].items()}
+        entry["ci95"] = _joined_with_shift(entry["ci95"], _difference(shown, values))
         entry["at_lower_cutoff"] = shown
         widened += 1
         levels = [_size_of(k, low) * _size_of(k, high) for k, (low, high) in entry["ci95"].items() if k in _LEVELS]
@@ -64,8 +58,4 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
         "hold the estimates at both (an effect's at_lower_cutoff gives the one there)" + (
             "; no longer reported, their levels' intervals so widened holding zero: "
             + ", ".join(key[0] for key in dropped) if dropped else ""))
-    if not dropped:
-        return diagnosis
-    report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
-    return dataclasses.replace(diagnosis, report=report,
-                               model_effects=tuple(_model_at(diagnosis.model_effects, {}, dropped)))
+    return _with_effects(diagnosis, entries, {}, dropped)

@@ -3,12 +3,13 @@ run simulated with them."""
 from __future__ import annotations
 
 import dataclasses
-import math
 
 from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE, _SIMULATION_MODEL, _diagnosis, _offered_again
 from workbench.diagnosis.data import _read_axis
 from workbench.diagnosis.regression import _rms
-from workbench.diagnosis.report import _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _model_at, _size_of
+from workbench.diagnosis.report import (
+    _LEVELS, _SIZE_PARAMETERS, Diagnosis, _by_occurrence, _difference, _joined_with_shift, _model_at, _size_of,
+    _with_effects)
 from workbench.errors import InputError
 
 #: steps of the check by re-simulation, each a simulation and a diagnosis of it
@@ -68,9 +69,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                 shown = seen.get(key, {}).get("parameters")
                 if shown is None or set(shown) != set(values):
                     continue
-                step = {k: values[k] - shown[k] for k in values}
-                if "phase_rad" in step:
-                    step["phase_rad"] = (step["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
+                step = _difference(values, shown)
                 moved_to = {k: theta[key][k] + step[k] for k in values}
                 if all(0.0 <= _size_of(k, moved_to[k]) / _size_of(k, v) < 1.5
                        for k, v in values.items() if k in _SIZE_PARAMETERS):
@@ -99,9 +98,7 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         if shares and entry["rms_N"] * min(shares) < threshold:
             dropped.append(key)  # the method makes it up: at its size it is no finding
             continue
-        shift = {k: theta[key][k] - values[k] for k in values}
-        entry["ci95"] = {k: [min(low, low + shift[k]), max(high, high + shift[k])]
-                         for k, (low, high) in entry["ci95"].items()}
+        entry["ci95"] = _joined_with_shift(entry["ci95"], {k: theta[key][k] - values[k] for k in values})
         entry["parameters"] = theta[key]
         entry["re_simulation"] = ({"found": values, "found_again_last": again_at[key]} if key in again_at else
                                   "not found again in the runs simulated with the augmented model without its "
@@ -111,6 +108,4 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
         "moved by the shift found there (an effect's re_simulation says what was found again)" + (
             "; no longer reported, their size moving less than the minimum force share once checked: "
             + ", ".join(key[0] for key in dropped) if dropped else ""))
-    report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
-    model = _model_at(diagnosis.model_effects, theta, dropped)
-    return dataclasses.replace(diagnosis, report=report, model_effects=tuple(model))
+    return _with_effects(diagnosis, entries, theta, dropped)

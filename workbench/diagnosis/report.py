@@ -1,6 +1,7 @@
 """The result of a diagnosis (:class:`Diagnosis`), its augmented model file, and the report's numbers made JSON-ready."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -145,3 +146,24 @@ def _model_at(model_effects: tuple, values: dict, dropped=()) -> list:
             effect = effect | {"parameters": _model_parameters(effect["id"], values[key])}
         model.append(effect)
     return model
+
+
+def _difference(values: dict, other: dict) -> dict:
+    """``values`` − ``other`` for each parameter of ``values``, a phase's difference wrapped into [−π, π)."""
+    difference = {k: values[k] - other[k] for k in values}
+    if "phase_rad" in difference:
+        difference["phase_rad"] = (difference["phase_rad"] + math.pi) % (2 * math.pi) - math.pi
+    return difference
+
+
+def _joined_with_shift(intervals: dict, shift: dict) -> dict:
+    """``intervals`` (``{name: [low, high]}``) each joined with itself moved by ``shift[name]``: they hold both."""
+    return {k: [min(low, low + shift[k]), max(high, high + shift[k])] for k, (low, high) in intervals.items()}
+
+
+def _with_effects(diagnosis: Diagnosis, entries: dict, values: dict, dropped: list) -> Diagnosis:
+    """``diagnosis`` reporting the effects ``entries`` (:func:`_by_occurrence`'s keys) but those ``dropped``, its
+    model's own effects set to ``values`` (:func:`_model_at`) and without those ``dropped``."""
+    diagnosis.report["effects"] = [entry for key, entry in entries.items() if key not in dropped]
+    return dataclasses.replace(diagnosis, report=diagnosis.report,
+                               model_effects=tuple(_model_at(diagnosis.model_effects, values, dropped)))
