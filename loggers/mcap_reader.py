@@ -400,7 +400,11 @@ def channel_arrays(channel: ChannelMessages):
     times = [t for t, _ in channel.blocks]
     values = [v for _, v in channel.blocks]
     quantities = channel.fields
-    if channel.raw:
+    if channel.raw and channel.message_encoding == "json":
+        quantities, decoded = _json_columns(channel)
+        times.append(np.array([t for t, _ in channel.raw], dtype=np.int64))
+        values.append(decoded)
+    elif channel.raw:
         message_class = _message_class(channel.schema_name, channel.schema_data)
         if quantities is None:
             quantities = tuple(f.name for f in message_class.DESCRIPTOR.fields
@@ -423,16 +427,48 @@ def channel_arrays(channel: ChannelMessages):
     return t_ns, quantities, columns
 
 
+def _json_columns(channel: ChannelMessages) -> tuple:
+    """``(quantities, columns (k, N) float64)`` of a JSON-encoded channel: the numbers (and booleans) of every
+    message, nested objects' keys joined by ``/`` (``{"x": {"pos": 0.1}}`` is ``x/pos``); only the keys that
+    every message holds as a number are quantities (text, arrays and keys some messages lack are not)."""
+    rows = []
+    for index, (_, payload) in enumerate(channel.raw):
+        try:
+            message = json.loads(payload)
+        except ValueError as error:
+            raise InputError(f"topic {channel.topic}: message {index} is not valid JSON ({error})") from None
+        if not isinstance(message, dict):
+            raise InputError(f"topic {channel.topic}: message {index} is a JSON {type(message).__name__}; "
+                             "a JSON object of named numbers is needed")
+        rows.append(_flat_numbers(message))
+    quantities = tuple(key for key in rows[0] if all(key in row for row in rows))
+    return quantities, np.array([[row[key] for row in rows] for key in quantities], dtype=float).reshape(
+        len(quantities), len(rows))
+
+
+def _flat_numbers(message: dict, prefix: str = "") -> dict:
+    """The numbers of a JSON object by key, nested objects' keys joined by ``/``."""
+    out = {}
+    for key, value in message.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flat_numbers(value, f"{name}/"))
+        elif isinstance(value, (int, float)):  # bool is an int
+            out[name] = float(value)
+    return out
+
+
 def channel_signals(channel: ChannelMessages):
     """``(t_ns (N,), signal names, columns (k, N), {signal: unit})`` of a channel: its fields named
-    ``axis/quantity`` after the topic's first part, units from the channel metadata (``""`` if none)."""
+    ``axis/quantity`` after the topic's first part (a leading ``/`` left out; a JSON key that already reads
+    ``axis/quantity`` is kept), units from the channel metadata (``""`` if none)."""
     t_ns, quantities, columns = channel_arrays(channel)
-    axis = channel.topic.split("/", 1)[0]
+    axis = channel.topic.lstrip("/").split("/", 1)[0]
     try:
         units = json.loads(channel.metadata.get("units", "{}"))
     except ValueError:
         units = {}
-    names = [f"{axis}/{quantity}" for quantity in quantities]
+    names = [quantity if "/" in quantity else f"{axis}/{quantity}" for quantity in quantities]
     return t_ns, names, columns, {name: str(units.get(q, "")) for name, q in zip(names, quantities)}
 
 
@@ -469,8 +505,8 @@ def recording_from_scan(found: FileScan) -> Recording:
         if channel.schema_name == EVENT_SCHEMA_NAME:
             events.extend(decode_events(channel))
             continue
-        if channel.message_encoding != "protobuf" or not channel.schema_data:
-            skipped.append(channel.topic)
+        if channel.message_encoding != "json" and (channel.message_encoding != "protobuf" or not channel.schema_data):
+            skipped.append(f"{channel.topic} ({channel.message_encoding or 'no'} encoding)")
             continue
         t_ns, names, columns, units = channel_signals(channel)
         channels[channel.topic] = Channel(channel.topic, t_ns, dict(zip(names, columns)), units)

@@ -1279,3 +1279,47 @@ def test_position_and_command_on_two_topics_are_joined_on_the_positions_stamps()
     apart = Channel("drive", channel.t_ns + 10**11, {"x/force_cmd": channel["x/force_cmd"]}, {"x/force_cmd": "N"})
     with pytest.raises(InputError, match="share 0 instants"):
         diagnose(Recording({"encoder": encoder, "drive": apart}))
+
+
+def _as_json_mcap(recording, path, *, position_scale=1.0, units=None):
+    """``recording``'s channels written by the mcap library (not ours) as JSON messages on topics ``/axis/...``,
+    the positions times ``position_scale``, with the channel metadata ``units`` (JSON text) when given."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        for name, channel in recording.channels.items():
+            topic = writer.register_channel(topic=f"/{name}", message_encoding="json", schema_id=0,
+                                            metadata={"units": units} if units else {})
+            columns = {key.split("/", 1)[1]: np.asarray(values, float) * (position_scale if key.endswith("/pos") else 1)
+                       for key, values in channel.signals.items()}
+            for row, t in enumerate(channel.t_ns):
+                message = {key: float(values[row]) for key, values in columns.items()}
+                writer.add_message(topic, log_time=int(t), publish_time=int(t), data=json.dumps(message).encode())
+        writer.finish()
+
+
+def test_a_json_recording_of_another_writer_is_diagnosed_in_its_declared_units(tmp_path, capsys):
+    """Point-to-point moves under the cascade loop with a Coulomb friction, written as JSON by the mcap library: in
+    m, and in mm with the unit declared, the same friction (0.2 in units of the command); a position in a unit
+    that is no length is refused."""
+    from workbench.cli import main
+
+    recording, _ = _cascade_moves(coulomb=0.4)
+    found, masses = {}, {}
+    for name, scale, units in (("m", 1.0, None), ("mm", 1e3, '{"pos": "mm"}')):
+        _as_json_mcap(recording, tmp_path / f"{name}.mcap", position_scale=scale, units=units)
+        assert main(["diagnose", str(tmp_path / f"{name}.mcap"), "--json", str(tmp_path / f"{name}.json")]) == 0
+        report = json.loads((tmp_path / f"{name}.json").read_text())
+        found[name] = {e["id"]: e["parameters"] for e in report["effects"]}
+        masses[name] = report["nominal"]["moving_mass_kg"]
+    assert set(found["m"]) == set(found["mm"]) == {"coulomb_friction"}
+    assert masses["mm"] == pytest.approx(masses["m"], rel=1e-6) and masses["m"] == pytest.approx(1.5, rel=0.05)
+    assert found["mm"]["coulomb_friction"]["Fc_N"] == pytest.approx(found["m"]["coulomb_friction"]["Fc_N"], rel=1e-6)
+    assert found["m"]["coulomb_friction"]["Fc_N"] == pytest.approx(0.2, rel=0.1)
+    _as_json_mcap(recording, tmp_path / "deg.mcap", units='{"pos": "deg"}')
+    capsys.readouterr()
+    assert main(["diagnose", str(tmp_path / "deg.mcap"), "--json", str(tmp_path / "deg.json")]) == 2
+    assert "x/pos is in 'deg'; the diagnosis needs a length" in capsys.readouterr().err
+    assert not (tmp_path / "deg.json").exists()

@@ -173,3 +173,56 @@ def test_writer_refuses_time_going_back_and_missing_units(tmp_path):
         writer.write_block(channel, np.array([4]), np.zeros((1, 1)))
     writer.abort()
     assert list(tmp_path.iterdir()) == []
+
+
+def _json_mcap(path, topic, messages, t_ns, *, encoding="json", metadata=None):
+    """An MCAP file written by the mcap library (not ours): ``messages`` (dicts) as JSON on ``topic``."""
+    import json
+
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        schema = writer.register_schema(name="Axis", encoding="jsonschema", data=b'{"type": "object"}')
+        channel = writer.register_channel(topic=topic, message_encoding=encoding, schema_id=schema,
+                                          metadata=metadata or {})
+        for t, message in zip(t_ns, messages):
+            writer.add_message(channel, log_time=int(t), publish_time=int(t), data=json.dumps(message).encode())
+        writer.finish()
+
+
+def test_json_messages_of_another_writer_are_read_as_signals(tmp_path):
+    t_ns = 1_700_000_000_000_000_000 + np.arange(50, dtype=np.int64) * 1_000_000
+    position = np.linspace(0.0, 0.01, 50)
+    messages = [{"pos": p, "force_cmd": -2.0 * p, "saturated": False, "label": "run", "y": {"pos": 3 * p}}
+                for p in position]
+    _json_mcap(tmp_path / "flat.mcap", "/x/state", messages, t_ns, metadata={"units": '{"pos": "m"}'})
+    channel = read_recording(tmp_path / "flat.mcap").channels["/x/state"]
+    assert np.array_equal(channel.t_ns, t_ns)
+    # a leading "/" of the topic is no axis; nested keys are axis/quantity; text is no signal
+    assert set(channel.signals) == {"x/pos", "x/force_cmd", "x/saturated", "y/pos"}
+    assert np.array_equal(channel["x/pos"], position) and np.array_equal(channel["y/pos"], 3 * position)
+    assert np.array_equal(channel["x/saturated"], np.zeros(50))
+    assert channel.units["x/pos"] == "m" and channel.units["x/force_cmd"] == ""
+
+
+def test_a_topic_in_an_encoding_not_read_is_named_in_the_metadata(tmp_path):
+    _json_mcap(tmp_path / "cdr.mcap", "/x/state", [{"pos": 1.0}] * 3, [1, 2, 3], encoding="cdr")
+    recording = read_recording(tmp_path / "cdr.mcap")
+    assert recording.channels == {} and recording.metadata["skipped_topics"] == ["/x/state (cdr encoding)"]
+
+
+def test_a_message_that_is_not_json_is_refused_with_its_topic(tmp_path):
+    from mcap.writer import Writer
+
+    from workbench.errors import InputError
+
+    with open(tmp_path / "bad.mcap", "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        channel = writer.register_channel(topic="x/state", message_encoding="json", schema_id=0)
+        writer.add_message(channel, log_time=1, publish_time=1, data=b"{not json")
+        writer.finish()
+    with pytest.raises(InputError, match="topic x/state: message 0 is not valid JSON"):
+        read_recording(tmp_path / "bad.mcap")

@@ -115,8 +115,11 @@ def _find_channel(recording, axis: str, what: str):
                        {**{key: position.units[key] for key in position.signals}, force: command.units[force]})
     present = sorted({k for c in recording.channels.values() for k in c.signals if k.startswith(f"{axis}/")})
     missing = [k for k in (pos, force) if k not in present] or ["samples (a channel of one sample)"]
+    skipped = recording.metadata.get("skipped_topics") or []
+    unread = (f"; topics not read: {', '.join(skipped)} (messages are read in protobuf or JSON encoding)"
+              if skipped else "")
     raise InputError(f"{what}: the diagnosis needs {pos} and {force} at a known rate; missing "
-                     f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'})")
+                     f"{', '.join(missing)} (signals of axis {axis}: {', '.join(present) or 'none'}){unread}")
 
 
 @dataclass(frozen=True)
@@ -147,6 +150,21 @@ def prepare(recording, axis: str = "x", *, what: str = "recording", cutoff_hz: f
     return _filtered(_read_axis(recording, axis, what), cutoff_hz)
 
 
+def _to_si(channel: Channel, signal: str, si_unit: str, what: str) -> float:
+    """The factor that takes ``signal`` from the unit its channel declares to ``si_unit`` (m: a position must be
+    a length, undeclared taken as m; N: a force command in mN or kN is converted, one in other units, a drive's
+    V or %, is diagnosed in its own units)."""
+    from loggers.signal_map import UNIT_FACTORS
+
+    unit = str(channel.units.get(signal, "") or si_unit)
+    factors = UNIT_FACTORS[si_unit]
+    if unit in factors:
+        return factors[unit]
+    if si_unit == "N":
+        return 1.0
+    raise InputError(f"{what}: {signal} is in {unit!r}; the diagnosis needs a length ({', '.join(factors)})")
+
+
 def _read_axis(recording, axis: str, what: str) -> _AxisSamples:
     """``axis`` of ``recording`` checked (InputError says what the data lacks) and on a uniform grid."""
     channel = _find_channel(recording, axis, what)
@@ -158,8 +176,8 @@ def _read_axis(recording, axis: str, what: str) -> _AxisSamples:
     if np.any(steps <= 0):
         raise InputError(f"{what}: the time stamps of {channel.name} do not increase; a known rate is needed")
     period = float(np.median(steps)) / 1e9
-    position = np.asarray(channel[f"{axis}/pos"], dtype=float)
-    force = np.asarray(channel[f"{axis}/force_cmd"], dtype=float)
+    position = np.asarray(channel[f"{axis}/pos"], dtype=float) * _to_si(channel, f"{axis}/pos", "m", what)
+    force = np.asarray(channel[f"{axis}/force_cmd"], dtype=float) * _to_si(channel, f"{axis}/force_cmd", "N", what)
     if not (np.all(np.isfinite(position)) and np.all(np.isfinite(force))):
         raise InputError(f"{what}: {axis}/pos or {axis}/force_cmd holds NaN or inf")
     duration = (t_ns[-1] - t_ns[0]) / 1e9
@@ -183,11 +201,11 @@ def _read_axis(recording, axis: str, what: str) -> _AxisSamples:
     if other_axis is not None:
         key = f"{other_axis}/pos"
         if key in channel.signals:
-            others.append(np.asarray(channel[key], dtype=float))
+            others.append(np.asarray(channel[key], dtype=float) * _to_si(channel, key, "m", what))
         else:
             for c in recording.channels.values():
                 if key in c.signals and np.array_equal(c.t_ns, t_ns):
-                    others.append(np.asarray(c[key], dtype=float))
+                    others.append(np.asarray(c[key], dtype=float) * _to_si(c, key, "m", what))
                     break
     t_ns, (position, force, *others), filled = _on_uniform_grid(t_ns, [position, force] + others, period)
     noise_psd, answered_psd = _position_noise_psd(position, force, rate)
