@@ -662,7 +662,8 @@ def test_a_load_beside_a_drifting_friction_in_one_direction_motion_is_named():
     friction that drifts over the run. The spring that had taken the load as its rest position stood in for the
     drift and was dropped beside it, the load with it; a ripple that passed beside the drift without the load then
     stayed, since a choice dropping it was not taken, though beside the load it fails. That choice is taken now
-    too where its terms predict the held-out blocks better (without the drift's ramps): the load is named."""
+    too where its terms predict the held-out blocks better (the drift's ramps fitted beside them): the load is
+    named."""
     from workbench.concealed import blind, build_case, case_specs
 
     case = build_case(case_specs(5)[88])
@@ -671,6 +672,25 @@ def test_a_load_beside_a_drifting_friction_in_one_direction_motion_is_named():
     effects = {e["id"]: e["parameters"] for e in diagnose(blind(case.recording), axis=case.axis).report["effects"]}
     assert set(effects) == {"load_force"}
     assert effects["load_force"]["F_N"] == pytest.approx(truth.command_units["F_N"], rel=0.1)
+
+
+def test_a_step_beside_a_drifting_friction_is_not_taken_for_a_load():
+    """The generator's case 021 of seed 3: a step (8 % of the force command at 5.37 s of 15 s) beside a viscous
+    friction that drifts and a flexible mode. Without the drift the selection took a load (the step's mean over the
+    run); beside the drift's ramps the step replaced it. The choice between the two had been made on held-out
+    blocks without the ramps, where the load, taking a share of the drift, predicted better: the step was lost.
+    Judged with the ramps beside both, the step is named, within 1 % and 10 ms."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(3)[21])
+    (truth,) = case.truth
+    assert case.name == "021-generic-step_disturbance-outside" and "friction_drift" in case.outside_physics
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"step_disturbance"}
+    assert effects["step_disturbance"]["F_N"] == pytest.approx(truth.command_units["F_N"], rel=0.01)
+    assert effects["step_disturbance"]["t_s"] == pytest.approx(truth.command_units["t_s"], abs=0.01)
+    assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
 
 
 def test_a_friction_beside_a_force_gain_is_reported_in_newtons_of_force():

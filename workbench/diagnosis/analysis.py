@@ -197,8 +197,12 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     # to matter) would bias the effects' sizes, however small, and hides the smaller ones in its correlated
     # residual: it is fitted beside them as an unreported nuisance, a term that then fails the tests (one that
     # stood in for the drift) is dropped, and more terms are offered beside it; but a choice that drops a term
-    # passing beside the drift is taken only where its terms predict the held-out blocks better without the ramps
-    # (beside them, the ramps fitted to what the terms left stood in for a second step)
+    # passing beside the drift is taken only where its terms predict the held-out blocks better, judged both with
+    # the ramps fitted beside them and without (the product of the two squared errors, the log-likelihoods of the
+    # two added): the ramps are a guess at physics outside the catalogue. Beside them alone, a load and the ramps
+    # stood in for two steps better than the one step with the ramps (a test's second step at 11 s of 15 s); without
+    # them, a load that took a share of the drift predicted better than the step it had stood in for (seed 3 case
+    # 021: 0.143 against 0.166, where beside the ramps the step's error is 0.0002 against the load's 0.030)
     own = selection & (recording_rows > 0)
     design = np.column_stack([base] + [t.columns for t in accepted])
     coefficients, _ = _fit(design[selection], target[selection])
@@ -213,7 +217,8 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
         more = _select(rows, target, with_ramps, selection, folds, is_real, threshold, with_sim=sim is not None,
                        only=candidates, step_rows=recording_rows, start=accepted)
         def held_out(terms):
-            return _held_out_ssr(np.column_stack([base] + [t.columns for t in terms]), target, selection, folds)
+            return math.prod(_held_out_ssr(np.column_stack([nuisance] + [t.columns for t in terms]), target, selection,
+                                           folds) for nuisance in (base, with_ramps))
         if {t.id for t in accepted} <= {t.id for t in more} or held_out(more) < held_out(accepted):
             accepted = more
     accepted = _friction_in_the_load(rows, target, np.column_stack([base, ramps]), accepted, selection, folds,
