@@ -1,6 +1,7 @@
 """Diagnosis speed: the EMPS recording (goal 5 s) and 60 s two-axis simulated recordings (goal 10 s), one of them
 checked by re-simulation against its --sim, the foreign one at a lower cut-off (the issue's goal holds for the
-whole diagnosis, its checks included); prints a table."""
+whole diagnosis, its checks included), and the foreign one read from a file, as the workbench writes it and as
+another writer's JSON messages, side by side; prints a table."""
 import sys
 import tempfile
 import time
@@ -11,8 +12,29 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from shared_data import EMPS, REPOSITORY  # noqa: E402
 
 
+def _write_json(recording, path) -> None:
+    """``recording``'s position-loop channels as JSON messages, written by the mcap library."""
+    import json
+
+    from mcap.writer import Writer
+
+    with open(path, "wb") as stream:
+        writer = Writer(stream)
+        writer.start()
+        for name, channel in recording.channels.items():
+            if not name.endswith("position_loop"):
+                continue
+            topic = writer.register_channel(topic=name, message_encoding="json", schema_id=0)
+            keys = [key.split("/", 1)[1] for key in channel.signals]
+            for t, values in zip(channel.t_ns, zip(*channel.signals.values())):
+                writer.add_message(topic, log_time=int(t), publish_time=int(t),
+                                   data=json.dumps(dict(zip(keys, map(float, values)))).encode())
+        writer.finish()
+
+
 def main() -> None:
     from loggers.mcap_reader import read_recording
+    from loggers.mcap_writer import write_recording
     from workbench.cli import main as cli
     from workbench.diagnosis import diagnose
     from workbench.effects import Effect
@@ -37,6 +59,16 @@ def main() -> None:
     start = time.perf_counter()
     foreign = diagnose(real).report
     rows.append(("60 s two-axis simulation, foreign", time.perf_counter() - start, 10.0))
+    # the same recording read from a file and diagnosed: as the workbench writes it (protobuf), and as another
+    # writer's JSON messages (the mcap library's), its position-loop topics only
+    with tempfile.TemporaryDirectory() as folder:
+        ours, theirs = Path(folder) / "protobuf.mcap", Path(folder) / "json.mcap"
+        write_recording(real, ours)
+        _write_json(real, theirs)
+        for name, path in (("protobuf", ours), ("JSON", theirs)):
+            start = time.perf_counter()
+            diagnose(read_recording(path))
+            rows.append((f"60 s two-axis, read ({name}) + foreign", time.perf_counter() - start, 10.0))
     # a circle, where the friction is found and the check by re-simulation is applied (a second diagnosis)
     sim = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=60.0))
     real = simulate(SimulationSettings(experiment="circle", controller="pid", duration_s=60.0,

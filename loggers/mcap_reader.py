@@ -429,33 +429,65 @@ def channel_arrays(channel: ChannelMessages):
 
 def _json_columns(channel: ChannelMessages) -> tuple:
     """``(quantities, columns (k, N) float64)`` of a JSON-encoded channel: the numbers (and booleans) of every
-    message, nested objects' keys joined by ``/`` (``{"x": {"pos": 0.1}}`` is ``x/pos``); only the keys that
-    every message holds as a number are quantities (text, arrays and keys some messages lack are not)."""
-    rows = []
-    for index, (_, payload) in enumerate(channel.raw):
-        try:
-            message = json.loads(payload)
-        except ValueError as error:
-            raise InputError(f"topic {channel.topic}: message {index} is not valid JSON ({error})") from None
+    message, nested objects' keys joined by ``/`` (``{"x": {"pos": 0.1}}`` is ``x/pos``); only the keys of the
+    first message that every message holds as a number are quantities (text, arrays and keys some messages lack
+    are not). The messages are parsed as one JSON array (one call, not one per message)."""
+    payloads = [payload for _, payload in channel.raw]
+    try:
+        messages = json.loads(b"[" + b",".join(payloads) + b"]")
+    except ValueError:
+        messages = None
+    if messages is None or len(messages) != len(payloads):  # find the message at fault
+        for index, payload in enumerate(payloads):
+            try:
+                json.loads(payload)
+            except ValueError as error:
+                raise InputError(f"topic {channel.topic}: message {index} is not valid JSON ({error})") from None
+        raise InputError(f"topic {channel.topic}: a message holds more than one JSON value")
+    for index, message in enumerate(messages):
         if not isinstance(message, dict):
             raise InputError(f"topic {channel.topic}: message {index} is a JSON {type(message).__name__}; "
                              "a JSON object of named numbers is needed")
-        rows.append(_flat_numbers(message))
-    quantities = tuple(key for key in rows[0] if all(key in row for row in rows))
-    return quantities, np.array([[row[key] for row in rows] for key in quantities], dtype=float).reshape(
-        len(quantities), len(rows))
+    quantities, columns = [], []
+    for path in _number_paths(messages[0]):
+        try:
+            column = np.array(_at(messages, path), dtype=float)
+        except (KeyError, TypeError, ValueError):  # missing in a message, or not a number there
+            continue
+        if column.ndim == 1:
+            quantities.append("/".join(path))
+            columns.append(column)
+    return tuple(quantities), np.array(columns, dtype=float).reshape(len(quantities), len(messages))
 
 
-def _flat_numbers(message: dict, prefix: str = "") -> dict:
-    """The numbers of a JSON object by key, nested objects' keys joined by ``/``."""
-    out = {}
+def _number_paths(message: dict, prefix: tuple = ()) -> list:
+    """The key paths (tuples) of a JSON object's numbers and booleans, nested objects walked."""
+    paths = []
     for key, value in message.items():
-        name = f"{prefix}{key}"
         if isinstance(value, dict):
-            out.update(_flat_numbers(value, f"{name}/"))
+            paths += _number_paths(value, prefix + (key,))
         elif isinstance(value, (int, float)):  # bool is an int
-            out[name] = float(value)
-    return out
+            paths.append(prefix + (key,))
+    return paths
+
+
+def _at(messages: list, path: tuple) -> list:
+    """The value at the key ``path`` of each message (KeyError where one lacks it, TypeError for text)."""
+    if len(path) == 1:
+        (key,) = path
+        values = [message[key] for message in messages]
+    elif len(path) == 2:
+        outer, inner = path
+        values = [message[outer][inner] for message in messages]
+    else:
+        values = []
+        for message in messages:
+            for key in path:
+                message = message[key]
+            values.append(message)
+    if any(isinstance(value, str) for value in values):
+        raise TypeError(f"text at {'/'.join(path)}")
+    return values
 
 
 def channel_signals(channel: ChannelMessages):
