@@ -827,6 +827,29 @@ def test_without_the_simulation_the_intervals_hold_the_estimates_at_a_lower_cuto
         assert "found again at a filter cut-off" in report["method"]["cutoff_check"]
 
 
+def test_an_effect_not_found_at_the_lower_cutoff_keeps_its_interval_and_is_said_to(monkeypatch):
+    """Where the diagnosis at the lower cut-off does not find an effect again (here made so: it finds nothing),
+    the effect stays as found, its interval too, and the check says which did not widen (it had said "0 of 1
+    found again: their intervals hold the estimates at both")."""
+    import workbench.diagnosis.cutoff_check as cutoff_check
+    from workbench.diagnosis.analysis import _diagnosis
+
+    run = _generic_friction_run("pid", Effect("coulomb_friction", {"Fc_N": 2.0}))
+    found = _diagnosis(run, axis="x", sim=None, train_fraction=0.6, validate=None)
+
+    def at_the_lower_cutoff(*args, **kwargs):
+        again = _diagnosis(*args, **kwargs)
+        again.report["effects"] = []
+        return again
+    monkeypatch.setattr(cutoff_check, "_diagnosis", at_the_lower_cutoff)
+    checked = diagnose(run, axis="x", train_fraction=0.6).report
+    assert checked["effects"][0]["ci95"] == found.report["effects"][0]["ci95"]
+    assert checked["effects"][0]["at_lower_cutoff"].startswith("not found again")
+    assert checked["method"]["cutoff_check"].startswith("0 of 1 effect(s) found again")
+    assert "the others, not found again there (or with a level reversed), keep their intervals as found" in (
+        checked["method"]["cutoff_check"])
+
+
 def test_an_effect_whose_interval_the_lower_cutoff_widens_across_zero_is_no_finding(monkeypatch):
     """Where the estimate at the lower cut-off lies near zero (here made so: the Coulomb level found there a
     thousandth of the recording's, beside an unchanged load), the widened interval of the level holds zero: the

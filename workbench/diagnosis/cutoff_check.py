@@ -56,6 +56,8 @@ def _checked_at_a_lower_cutoff(diagnosis: Diagnosis, recording, axis: str, train
         f"{widened} of {len(report['effects'])} effect(s) found again at a filter cut-off of "
         f"{again.report['method']['cutoff_hz']:.3g} Hz (against {method['cutoff_hz']:.3g} Hz): their intervals "
         "hold the estimates at both (an effect's at_lower_cutoff gives the one there)" + (
+            "; the others, not found again there (or with a level reversed), keep their intervals as found"
+            if widened < len(entries) else "") + (
             "; no longer reported, their levels' intervals so widened holding zero: "
             + ", ".join(key[0] for key in dropped) if dropped else ""))
     return _with_effects(diagnosis, entries, {}, dropped)
