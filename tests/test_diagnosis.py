@@ -693,6 +693,25 @@ def test_a_step_beside_a_drifting_friction_is_not_taken_for_a_load():
     assert any(entry["where"].endswith("slow drift") for entry in report["unexplained"])
 
 
+def test_a_ripple_seen_only_at_a_sines_ends_is_found_at_its_period():
+    """The generator's case 046 of seed 5: a ripple (14 % of the force command, period 1.68 mm) beside a step and a
+    spring on a single sine, seen only near the stroke's two ends, where the motion is slow enough for the filter.
+    The error against the period is then a comb (the number of periods between the ends is what the data fix)
+    whose least is 0.6 % wide, and the spectral peak lay 21 % off. Refined within 9 % of it in steps of 0.9 %, two
+    side bands (1.81 and 1.58 mm) stood in for the ripple; within 25 % in steps of 0.25 %, the one ripple is
+    found, within 3 % of its period and 10 % of its amplitude."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(5)[46])
+    assert case.name == "046-generic-force_ripple+step_disturbance+position_spring"
+    truth = {effect.name: effect.command_units for effect in case.truth}["force_ripple"]
+    report = diagnose(blind(case.recording), axis=case.axis, train_fraction=0.6).report
+    ripples = [e["parameters"] for e in report["effects"] if e["id"] == "force_ripple"]
+    assert len(ripples) == 1
+    assert ripples[0]["period_m"] == pytest.approx(truth["period_m"], rel=0.03)
+    assert ripples[0]["amplitude_N"] == pytest.approx(truth["amplitude_N"], rel=0.1)
+
+
 def test_a_friction_beside_a_force_gain_is_reported_in_newtons_of_force():
     """The generator's case 051 of seed 2: a table whose drive gives 0.925 of the commanded force, and a Coulomb
     friction. The command is the force over the gain, so the friction's coefficient is in units of the command;

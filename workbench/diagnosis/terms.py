@@ -26,6 +26,8 @@ MAX_RIPPLES = 4
 MINIMUM_RIPPLE_PERIODS = 2.5
 #: a ripple's period is refined by least squares within this share of its spectral peak
 RIPPLE_SEARCH_SHARE = 0.05
+#: the first refinement grid reaches this share either side of the spectral peak, in steps of 1/400 of the period
+RIPPLE_REFINE_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -377,11 +379,12 @@ def _ripple_term(rows: _Rows, period: float, on: np.ndarray) -> Term:
 def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarray, train: np.ndarray,
                    on: np.ndarray, avoid: tuple = ()) -> tuple:
     """``(term, pinned)``: the ripple's period moved to the least training error of the whole design (a local
-    search within ±RIPPLE_SEARCH_SHARE of the spectral peak, or within the spectrum's resolution, period /
-    travel, when that is wider; then around the best point), not to within that resolution of the periods
-    ``avoid`` (the other ripples): an error of the period leaves side bands in the residual that would
-    otherwise be taken for further ripples. ``pinned`` when the least error lies at the edge of another
-    ripple's band, within the first grid's step: the ripple is that one's side band, not a ripple of its own."""
+    search within ±RIPPLE_REFINE_SHARE of the spectral peak, or within the spectrum's resolution, period /
+    travel, when that is wider; then around the best point), not to within half that resolution (3 % at
+    least) of the periods ``avoid`` (the other ripples), nor beyond them: an error of the period leaves side bands in the
+    residual that would otherwise be taken for further ripples. ``pinned`` when the least error lies at
+    the edge of another ripple's band, within a tenth of the resolution: the ripple is that one's side band, not a
+    ripple of its own."""
     period = term.shape["period_m"]
     x, v, X, y = rows.x[train], rows.v[train], design[train], target[train]
     weight = on[train][:, None]
@@ -391,19 +394,27 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
     def band(q):
         return max(0.03, 0.5 * q / travel)
 
+    start = period
+
     def error(p):
-        if any(abs(math.log(p / q)) < band(q) for q in avoid):
+        # nor across another ripple's period: the wide first grid would leap its band to the far side
+        if any(abs(math.log(p / q)) < band(q) or (p - q) * (start - q) < 0 for q in avoid):
             return math.inf
         trial = np.column_stack([X, _ripple_columns(x, v, p, rows.cutoff_hz) * weight])
         _, r = _fit(trial, y)
         return float(r @ r)
     step = half / 10
-    for _ in range(3):
-        grid = period * np.linspace(1 - half, 1 + half, 21)
+    # the error is a comb in the period where the ripple is seen only in places apart (a sine's two ends: the number
+    # of periods between them is what the data fix), with teeth far narrower than the spectrum's resolution and a
+    # peak that can lie several teeth off: the first grid reaches RIPPLE_REFINE_SHARE either side in steps of 1/400
+    # of the period, then finer grids about its least (seed 5 case 046: the peak 21 % off, the least 0.6 % wide;
+    # searched within 9 % in steps of 0.9 %, two side bands 7 % off had stood in for the ripple)
+    reach = max(half, RIPPLE_REFINE_SHARE)
+    for points, reach in ((int(round(800 * reach)) + 1, reach), (21, 1 / 400), (21, 1 / 4000)):
+        grid = period * np.linspace(1 - reach, 1 + reach, points)
         errors = [error(p) for p in grid]
         if np.isfinite(min(errors)):
             period = float(grid[int(np.argmin(errors))])
-        half /= 10
     pinned = any(abs(math.log(period / q)) < band(q) + step for q in avoid)
     return _ripple_term(rows, period, on), pinned
 
