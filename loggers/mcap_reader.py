@@ -473,18 +473,11 @@ def _number_paths(message: dict, prefix: tuple = ()) -> list:
 
 def _at(messages: list, path: tuple) -> list:
     """The value at the key ``path`` of each message (KeyError where one lacks it, TypeError for text)."""
-    if len(path) == 1:
-        (key,) = path
-        values = [message[key] for message in messages]
-    elif len(path) == 2:
-        outer, inner = path
-        values = [message[outer][inner] for message in messages]
-    else:
-        values = []
-        for message in messages:
-            for key in path:
-                message = message[key]
-            values.append(message)
+    values = []
+    for message in messages:
+        for key in path:
+            message = message[key]
+        values.append(message)
     if any(isinstance(value, str) for value in values):
         raise TypeError(f"text at {'/'.join(path)}")
     return values

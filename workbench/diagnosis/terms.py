@@ -24,7 +24,8 @@ MAX_RIPPLES = 4
 #: a ripple is sought with at least this many periods in the travel (fewer cannot be told from a smooth
 #: function of position: a spring, a load, the refitted mass on a sine)
 MINIMUM_RIPPLE_PERIODS = 2.5
-#: a ripple's period is refined by least squares within this share of its spectral peak
+#: the spatial spectrum's resolution (period / travel) is taken as at least this share of the period: a ripple's
+#: refinement within it of another's is that one's side band, and a look-up ripple is matched within it
 RIPPLE_SEARCH_SHARE = 0.05
 #: the first refinement grid reaches this share either side of the spectral peak, in steps of 1/400 of the period
 RIPPLE_REFINE_SHARE = 0.25
@@ -381,10 +382,10 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
     """``(term, pinned)``: the ripple's period moved to the least training error of the whole design (a local
     search within ±RIPPLE_REFINE_SHARE of the spectral peak, or within the spectrum's resolution, period /
     travel, when that is wider; then around the best point), not to within half that resolution (3 % at
-    least) of the periods ``avoid`` (the other ripples), nor beyond them: an error of the period leaves side bands in the
-    residual that would otherwise be taken for further ripples. ``pinned`` when the least error lies at
-    the edge of another ripple's band, within a tenth of the resolution: the ripple is that one's side band, not a
-    ripple of its own."""
+    least) of the periods ``avoid`` (the other ripples), nor beyond them: an error of the period leaves side
+    bands in the residual that would otherwise be taken for further ripples. ``pinned`` when the least error
+    lies at the edge of another ripple's band, within a tenth of the resolution: the ripple is that one's side
+    band, not a ripple of its own."""
     period = term.shape["period_m"]
     x, v, X, y = rows.x[train], rows.v[train], design[train], target[train]
     weight = on[train][:, None]
@@ -409,8 +410,8 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
     # peak that can lie several teeth off: the first grid reaches RIPPLE_REFINE_SHARE either side in steps of 1/400
     # of the period, then finer grids about its least (seed 5 case 046: the peak 21 % off, the least 0.6 % wide;
     # searched within 9 % in steps of 0.9 %, two side bands 7 % off had stood in for the ripple)
-    reach = max(half, RIPPLE_REFINE_SHARE)
-    for points, reach in ((int(round(800 * reach)) + 1, reach), (21, 1 / 400), (21, 1 / 4000)):
+    wide = max(half, RIPPLE_REFINE_SHARE)
+    for points, reach in ((int(round(800 * wide)) + 1, wide), (21, 1 / 400), (21, 1 / 4000)):
         grid = period * np.linspace(1 - reach, 1 + reach, points)
         errors = [error(p) for p in grid]
         if np.isfinite(min(errors)):
