@@ -31,6 +31,8 @@ def test_case_list_covers_every_effect_and_has_enough_nulls():
     assert {s.axis for s in effect_cases} == {"x", "y"}
     assert any(len(s.effects) == 3 for s in specs) and any(s.outside and not s.effects for s in specs)
     assert all(s.kind == "table" for s in specs if {"mass_change", "force_gain"} & set(s.effects))
+    # every effect alone on the table too, against its --sim
+    assert {s.effects[0] for s in specs if s.kind == "table" and len(s.effects) == 1} == set(EFFECT_PARAMETERS)
 
 
 def test_a_case_is_the_same_for_the_same_seed():

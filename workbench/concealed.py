@@ -16,7 +16,9 @@ run on this table (:func:`workbench.simulation.simulate`) and come with ``sim_re
 (same seed and experiment) without the effect, the ``--sim`` of the diagnosis; the experiment is drawn again
 (up to ten times) until that nominal run holds its reference within 2 mm after the start-up (under the
 adaptive controller a circle can burst: the guard's redesign leaves a loop that oscillates at the force
-limit, and such a run is no working simulation of the experiment). Every effect's share is
+limit, and such a run is no working simulation of the experiment). The foreign axes' effects are run on the
+table too, alone at two sizes, against ``--sim`` as well (a command delay there under PID: a whole sample under
+the adaptive controller bursts in the run without noise its share is measured on). Every effect's share is
 measured, not assumed: the RMS of the effect's own force along the run (in the units of the force
 command; :func:`_direct_forces`; a delay's along the run without noise) over the RMS force command. (The difference of the force command
 between runs with and without the effect is no measure: the quantised encoder makes the two runs' noise
@@ -50,10 +52,13 @@ _BLIND_METADATA_DROPPED = ("effects", "true_values", "true_theta", "generic_axis
                            "controllers", "force_limit_N")
 _TARGET_SHARES = (0.04, 0.08, 0.15, 0.3)
 _MORE_SHARES = (0.1, 0.2)
+_TABLE_SHARES = (0.08, 0.2)
 _HIDE_ATTEMPTS = 6
 _DRAWS = 3
 #: the loop's start-up, s: a circle's reference starts at its radius, so the error is judged after it
 _START_UP_S = 0.5
+#: a delay's run without noise whose force command's RMS is this many times the run's has burst (a limit cycle)
+_BURST_RATIO = 2.0
 
 
 @dataclass(frozen=True)
@@ -127,8 +132,9 @@ def blind(recording: Recording) -> Recording:
 
 
 def case_specs(seed: int = 0) -> list:
-    """The standard case list: every catalogue effect alone at six sizes, mixes of two and three, and
-    24 null cases (half of the generic ones with outside physics)."""
+    """The standard case list: every catalogue effect alone at six sizes, mixes of two and three, 24 null
+    cases (half of the generic ones with outside physics), and the foreign axes' effects alone on the table
+    at two sizes (diagnosed against --sim, as the table's own two are)."""
     rng = np.random.default_rng(seed)
     specs = []
     index = 0
@@ -163,6 +169,9 @@ def case_specs(seed: int = 0) -> list:
         for effect in GENERIC_EFFECTS:
             add("generic", (effect,), (share,), outside_options[level] if level % 2 else ())
         for effect in TABLE_EFFECTS:
+            add("table", (effect,), (share,))
+    for share in _TABLE_SHARES:  # the foreign axes' effects on the table too, against --sim (appended)
+        for effect in GENERIC_EFFECTS:
             add("table", (effect,), (share,))
     return specs
 
@@ -320,9 +329,14 @@ def _measure(run, effects: list, axis: str, full: Recording, command_gain: float
     reference_rms = max(_rms(channel[f"{axis}/force_cmd"]), 1e-12)
     forces = _direct_forces(effects, channel, axis, command_gain)
     if any(e.name == "command_delay" for e in effects):
-        silent = _direct_forces(effects, run(effects, quantized=False, noisy=False).channel(f"{axis}/position_loop"),
-                                axis, command_gain)
-        forces = [s if e.name == "command_delay" else f for e, f, s in zip(effects, forces, silent)]
+        silent = run(effects, quantized=False, noisy=False).channel(f"{axis}/position_loop")
+        if not _rms(silent[f"{axis}/force_cmd"]) < _BURST_RATIO * reference_rms:
+            # the delay's loop is so marginal that without the noise it bursts into a limit cycle at the force limit,
+            # its force command many times the run's (blind seed 6 case 100 on the table: 234×, the position within
+            # microns of the reference): the shift there is no measure of the run's
+            raise _Unstable
+        silent_forces = _direct_forces(effects, silent, axis, command_gain)
+        forces = [s if e.name == "command_delay" else f for e, f, s in zip(effects, forces, silent_forces)]
     shares = [_rms(force) / reference_rms for force in forces]
     exact = run(effects, quantized=False).channel(f"{axis}/position_loop")[f"{axis}/pos_true"]
     positions = []
@@ -432,6 +446,10 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     for _ in range(10):  # an experiment whose nominal loop holds the reference: the --sim is a working run
         experiment = str(rng.choice(("circle", "s-curve", "prbs")))
         controller = str(rng.choice(("pid", "adaptive")))
+        if "command_delay" in spec.effects:
+            # a whole sample's delay under the adaptive controller, its poles placed for the plant without it, bursts
+            # into a limit cycle in the run without noise its share is measured on (every draw, by hand)
+            controller = "pid"
         duration = float(rng.choice((10.0, 12.0)))
         noise = float(rng.uniform(0.3e-6, 1.0e-6))
         experiment_settings = ExperimentSettings(
@@ -452,6 +470,10 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     channel = nominal.channel(f"{axis_name}/position_loop")
     force = _rms(channel[f"{axis_name}/force_cmd"])
     acceleration_force = mass * _rms(np.gradient(channel[f"{axis_name}/vel_true"], channel.t_s))
+    force_rate_rms = 0.0
+    if "command_delay" in spec.effects:
+        silent = run([], quantized=False, noisy=False).channel(f"{axis_name}/position_loop")
+        force_rate_rms = _rms(np.gradient(silent[f"{axis_name}/force_cmd"], silent.t_s))
     effects = []
     for name, share in zip(spec.effects, spec.target_shares):
         if name == "mass_change":
@@ -461,7 +483,8 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
         elif name == "force_gain":
             effects.append(Effect(name, {"gain": 1.0 + float(rng.choice((-1, 1))) * share}, axis_name))
         else:
-            effects.append(_effect_for(name, share, axis_name, channel, axis_name, 1.0, 1e-3, duration, rng))
+            effects.append(_effect_for(name, share, axis_name, channel, axis_name, 1.0, 1e-3, duration, rng,
+                                       force_rate_rms))
     for i, effect in enumerate(effects):  # a lighter table would not stay > 0
         if effect.name == "mass_change" and effect.value("dM_kg") < -0.5 * mass:
             effects[i] = Effect("mass_change", {"dM_kg": -0.5 * mass}, axis_name)
