@@ -1,7 +1,7 @@
 """The diagnosis run blind on the concealed cases (workbench.concealed): recall, false discoveries and
 parameter errors against the issue's targets.
 
-Runs only with ``WORKBENCH_BLIND=1`` (94 cases generated and diagnosed in about 4 min), e.g.
+Runs only with ``WORKBENCH_BLIND=1`` (108 cases generated and diagnosed in about 4–5 min), e.g.
 ``WORKBENCH_BLIND=1 python -m pytest tests/test_blind_diagnosis.py -s``; ``.ci/run`` can run it as its
 own step after the tests. ``WORKBENCH_BLIND_SEED=N`` draws the cases from seed N instead of 0 (another
 draw of the same generator, to see that a result is not the draw's). Targets: of the effects whose share of the RMS force command is at least

@@ -1,4 +1,5 @@
 """``workbench diagnose``: EMPS against the published reference, this table against --sim, a hand-made foreign axis, bad input."""
+import dataclasses
 import json
 import math
 
@@ -97,6 +98,20 @@ def test_table_load_force_against_sim(circle_sim):
     effects = {e["id"]: e for e in diagnose(real, sim=circle_sim).report["effects"]}
     assert set(effects) == {"load_force"}
     assert effects["load_force"]["parameters"]["F_N"] == pytest.approx(4.0, rel=0.05)
+
+
+@pytest.mark.parametrize("experiment, delay_s", [("s-curve", 2e-3), ("prbs", 1e-3), ("circle", 2e-3)])
+def test_a_table_command_delay_is_found_against_sim(experiment, delay_s):
+    """A delay of whole samples on the table under PID, against --sim of the same run without it. On the s-curve
+    and the PRBS the delay changes the run, which is then not compared sample by sample: the nominal lag is the
+    one sized on the simulation's rows, where refitted on the recording's its jerk column took the delay (both
+    were missed); the circle's run is compared sample by sample. Within half a sample, the tolerance."""
+    common = dict(experiment=experiment, controller="pid", duration_s=10.0, position_noise_m=3e-7, seed=2)
+    sim = simulate(SimulationSettings(**common))
+    real = simulate(SimulationSettings(**common, effects=(Effect("command_delay", {"delay_s": delay_s}),)))
+    effects = {e["id"]: e["parameters"] for e in diagnose(real, sim=sim).report["effects"]}
+    assert set(effects) == {"command_delay"}
+    assert effects["command_delay"]["delay_s"] == pytest.approx(delay_s, abs=0.5e-3)
 
 
 def test_table_null_case_reports_nothing(circle_sim):
@@ -804,20 +819,30 @@ def test_an_effect_the_check_by_re_simulation_finds_made_up_is_no_finding():
     assert "force_gain" not in diagnosis.model_toml() and "coulomb_friction" not in diagnosis.model_toml()
 
 
-def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_make_the_run():
-    """A 2 N Coulomb friction on the table's PRBS (holds shorter than the filter passes) is named a force ripple
-    (docs/diagnosis.md, Limits). Simulated with that ripple, the run's force command is further from the
-    recording's than the simulation's is: the model does not make the recording's run, so a shift found on it
-    says nothing, and the parameters stay as found (one step would have grown the ripple 36 %)."""
-    from workbench.diagnosis.analysis import _diagnosis
+def test_the_check_by_re_simulation_changes_nothing_where_the_model_does_not_make_the_run(circle_sim):
+    """A step of the check is taken only where the run simulated with the augmented model has a force command
+    closer to the recording's than the simulation's is: else the model does not make the recording's run, and a
+    shift found on it says nothing. A table load's diagnosis with the load made five times as large (a model that
+    does not make the run) is left as it is, the check not applied; as found, it is checked."""
+    import copy
 
-    common = dict(experiment="prbs", controller="pid", duration_s=15.0)
-    sim = simulate(SimulationSettings(**common))
-    real = simulate(SimulationSettings(**common, effects=(Effect("coulomb_friction", {"Fc_N": 2.0}),)))
-    checked = diagnose(real, sim=sim).report
+    from workbench.diagnosis.analysis import _diagnosis
+    from workbench.diagnosis.re_simulation import _checked_by_re_simulation
+
+    real = simulate(SimulationSettings(experiment="circle", controller="adaptive", position_noise_m=2e-7, seed=1,
+                                       effects=(Effect("load_force", {"F_N": 4.0}),)))
+    found = _diagnosis(real, axis="x", sim=circle_sim, train_fraction=0.6, validate=None)
+    assert [e["id"] for e in found.report["effects"]] == ["load_force"]
+    report = copy.deepcopy(found.report)
+    report["effects"][0]["parameters"]["F_N"] *= 5
+    wrong = dataclasses.replace(found, report=report, model_effects=tuple(
+        e | {"parameters": {"F_N": 5 * e["parameters"]["F_N"]}} if e["id"] == "load_force" else e
+        for e in found.model_effects))
+    checked = _checked_by_re_simulation(wrong, real, circle_sim, "x", 0.6).report
     assert checked["method"]["re_simulation_check"].startswith("not applied")
-    found = _diagnosis(real, axis="x", sim=sim, train_fraction=0.6, validate=None).report
-    assert [e["parameters"] for e in checked["effects"]] == [e["parameters"] for e in found["effects"]]
+    assert checked["effects"][0]["parameters"] == report["effects"][0]["parameters"]
+    as_found = _checked_by_re_simulation(found, real, circle_sim, "x", 0.6).report
+    assert as_found["method"]["re_simulation_check"][0].isdigit()
 
 
 def test_without_the_simulation_the_intervals_hold_the_estimates_at_a_lower_cutoff():
@@ -991,19 +1016,34 @@ def test_a_mass_change_the_simulation_shows_against_its_own_model_is_not_shared_
     assert "mass_change" not in {entry["id"] for entry in report["shared_with_sim"]}
 
 
+def test_a_hump_that_falls_below_the_sliding_level_once_sized_is_no_stribeck_friction():
+    """The generator's case 094 of seed 4: a Coulomb friction on the table's s-curve against --sim. Its hump passed
+    the selection on all the rows, but sized away from the rests it fell below the sliding level (Fs 0.01842 for
+    Fc 0.01862), and a Stribeck friction was reported; a term whose coefficients are no longer physical once sized
+    is dropped, and the friction is a Coulomb friction."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(4)[94])
+    assert case.name == "094-table-coulomb_friction"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(case.truth[0].parameters["Fc_N"], rel=0.1)
+
+
 def test_a_ripple_the_simulation_shows_too_on_a_short_travel_is_not_a_finding():
     """The generator's null case 075 of seed 5: a PRBS of ±0.33 mm whose run and --sim differ in their noise. The
     table's look-up error is a smooth force along that travel, which both runs show at every period from 0.21 to
-    0.46 mm; the recording's ripple at 0.2 mm, with the simulation's at the same period not told apart from it, is
-    reported as ambiguous with the look-up's ripple, not as a force ripple."""
+    0.46 mm. With the nominal lag refitted on the recording's rows, a ripple at 0.2 mm was accepted there, and
+    reported as ambiguous with the look-up's ripple the simulation shows at its period; with the lag sized on the
+    simulation's rows it is not. No effect is reported, and no ripple."""
     from workbench.concealed import blind, build_case, case_specs
 
     case = build_case(case_specs(5)[75])
     assert case.name == "075-table-null" and case.description["experiment"] == "prbs"
     report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
     assert report["effects"] == []
-    (entry,) = [a for a in report["ambiguous"] if "simulation_amplitude_N" in a]
-    assert entry["ids"] == ["force_ripple", "lookup_ripple"] and entry["period_m"] < 0.66e-3 / 2.5
+    assert not [a for a in report["ambiguous"] if "force_ripple" in a["ids"]]
 
 
 def test_a_ripple_refined_against_the_edge_of_another_ripples_band_is_its_side_band():

@@ -448,7 +448,8 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
         controller = str(rng.choice(("pid", "adaptive")))
         if "command_delay" in spec.effects:
             # a whole sample's delay under the adaptive controller, its poles placed for the plant without it, bursts
-            # into a limit cycle in the run without noise its share is measured on (every draw, by hand)
+            # into a limit cycle in the run without noise its share is measured on (all three draws of seeds 0 and 1
+            # case 107, by a first form of the check in _measure)
             controller = "pid"
         duration = float(rng.choice((10.0, 12.0)))
         noise = float(rng.uniform(0.3e-6, 1.0e-6))

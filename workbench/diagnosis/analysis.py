@@ -154,7 +154,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
 
     # with --sim: what the simulation itself shows against its model is shared, not a finding
     shared = []
-    reference_rms = sim_design = sim_rows = None
+    reference_rms = sim_design = sim_rows = sim_lag = None
     if sim is not None and paired is None:
         sim_rows = ~is_real & train
         shared = _select(rows, target, base, sim_rows, [], np.ones_like(train), threshold,
@@ -173,10 +173,15 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
         for term, coefficients in zip(shared, np.split(sim_fit[base.shape[1]:], np.cumsum(widths)[:-1])):
             if term.id != "force_ripple":
                 carried += term.columns @ coefficients
+        # so is the nominal sub-sample lag (the hold's half sample, the current loop): refitted on the recording's
+        # rows, its free jerk column would take any command delay, which is the recording's lag beyond it
+        sim_lag = float(sim_fit[0])
+        carried += base[:, 0] * sim_lag
         known = known + carried * is_real
         target = rows.force - known
-        base = np.column_stack([base] + [t.columns * is_real[:, None] for t in shared if t.id == "force_ripple"])
-        base_names += [f"shared_{t.id}" for t in shared if t.id == "force_ripple"]
+        base = np.column_stack([np.zeros((rows.t.size, 0))]
+                               + [t.columns * is_real[:, None] for t in shared if t.id == "force_ripple"])
+        base_names = [f"shared_{t.id}" for t in shared if t.id == "force_ripple"]
         train = train & is_real
 
     nominal_train_fit, _ = _fit(base[train], target[train])
@@ -299,7 +304,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     nominal_coefficients = blocks[0]
     base_cov = covariance[:base.shape[1], :base.shape[1]]
     nominal_report, nominal_axis = _nominal_report(nominal_info, nominal_coefficients, base_cov, base_names, real,
-                                                   paired is not None)
+                                                   paired is not None, sim_lag)
     nominal_report["command_direction"] = direction
     if direction < 0:
         nominal_report["source"] += "; the command reversed (−force_cmd): it pushes against the position's direction"

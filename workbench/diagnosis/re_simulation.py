@@ -3,6 +3,7 @@ run simulated with them."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from workbench.diagnosis.analysis import MINIMUM_FORCE_SHARE, _SIMULATION_MODEL, _diagnosis, _offered_again
 from workbench.diagnosis.data import _read_axis
@@ -71,8 +72,10 @@ def _checked_by_re_simulation(diagnosis: Diagnosis, recording, sim, axis: str, t
                     continue
                 step = _difference(values, shown)
                 moved_to = {k: theta[key][k] + step[k] for k in values}
-                if all(0.0 <= _size_of(k, moved_to[k]) / _size_of(k, v) < 1.5
-                       for k, v in values.items() if k in _SIZE_PARAMETERS):
+                # nor a Stribeck hump (Fs − Fc) reversed: a level too, and the friction no Stribeck friction then
+                if (all(0.0 <= _size_of(k, moved_to[k]) / _size_of(k, v) < 1.5
+                        for k, v in values.items() if k in _SIZE_PARAMETERS)
+                        and not moved_to.get("Fs_N", math.inf) < moved_to.get("Fc_N", 0.0)):
                     theta[key], again_at[key], moved = moved_to, shown, True
                     # settled: the step moves each parameter by less than a quarter of its interval's half-width
                     settled &= all(abs(step[k]) < 0.125 * (high - low) for k, (low, high) in intervals[key].items())

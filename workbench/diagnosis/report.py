@@ -51,7 +51,9 @@ def _toml_number(value: float) -> str:
     return repr(float(value))
 
 
-def _nominal_report(info, coefficients, covariance, names, data, paired=False) -> tuple:
+def _nominal_report(info, coefficients, covariance, names, data, paired=False, sim_lag=None) -> tuple:
+    """(the report's ``nominal``, the nominal axis's mass and viscous friction); ``sim_lag`` the lag
+    coefficient (N·s³/m, the mass times the lag) sized on the simulation's rows, where the nominal lag is that."""
     errors = np.sqrt(np.maximum(np.diag(covariance), 0.0))
     if paired:
         report = {"source": "simulation metadata; the simulation's own residual subtracted sample by sample",
@@ -69,7 +71,7 @@ def _nominal_report(info, coefficients, covariance, names, data, paired=False) -
                            "viscous_friction_N_s_per_m": [viscous - 1.96 * errors[1], viscous + 1.96 * errors[1]]},
                   "period_s": data.period_s}
         return report, {"moving_mass_kg": mass, "viscous_friction_N_s_per_m": viscous}
-    lag = float(coefficients[lag_index] / info["mass"])
+    lag = float((coefficients[lag_index] if lag_index is not None else sim_lag) / info["mass"])
     report = {"source": "simulation metadata", "moving_mass_kg": info["mass"],
               "viscous_friction_N_s_per_m": info["viscous"], "force_gain": info["gain"], "lag_s": lag,
               "effects": [{"id": n, "parameters": v} for n, v in info["effects"]], "period_s": data.period_s}

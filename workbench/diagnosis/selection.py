@@ -210,8 +210,9 @@ def _trial(term, design, accepted, base_width, target, train, folds, threshold, 
 def _large_enough(accepted: list, base: np.ndarray, ramps: np.ndarray, target: np.ndarray, rows: np.ndarray,
                   threshold: float) -> list:
     """``accepted`` without the terms whose force, fitted on the rows ``rows`` beside ``base``, the others and
-    ``ramps``, has an RMS there below ``threshold`` (N): the first such term dropped, again until none is (a term
-    another completes is sized with it)."""
+    ``ramps``, has an RMS there below ``threshold`` (N), or whose coefficients so fitted are no longer physical (a
+    Stribeck hump fallen below the sliding level: a Coulomb friction on the table, by hand): the first such term
+    dropped, again until none is (a term another completes is sized with it)."""
     accepted = list(accepted)
     while accepted:
         design = np.column_stack([base] + [t.columns for t in accepted] + [ramps])[rows]
@@ -224,7 +225,7 @@ def _large_enough(accepted: list, base: np.ndarray, ramps: np.ndarray, target: n
             if any(other.completes == term.id for other in accepted):
                 continue
             sized = np.r_[_columns_of(term.completes, accepted, base.shape[1]), own]
-            if _rms(design[:, sized] @ c[sized]) < threshold:
+            if _rms(design[:, sized] @ c[sized]) < threshold or not _physical(term, c[own]):
                 small = index
                 break
         if small is None:
@@ -265,8 +266,9 @@ def _columns_of(term_id: str, accepted: list, offset: int) -> np.ndarray:
 
 
 def _physical(term: Term, coefficients: np.ndarray) -> bool:
-    """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, delay ≥ 0, a mass
-    that stays positive, a gain > 0)."""
+    """Signs the simulator's catalogue can represent (friction opposes motion, Fs ≥ Fc, k ≥ 0, a mass that stays
+    positive, a gain > 0), and a delay of half a sample or more (the hold's half sample and shorter lags are the
+    nominal model's)."""
     if term.id in ("mass_change", "force_gain"):  # relative changes of the simulation's mass and force
         return 1.0 + coefficients[0] > 0
     if term.id == "coulomb_friction":
@@ -275,8 +277,8 @@ def _physical(term: Term, coefficients: np.ndarray) -> bool:
         return coefficients[-1] > 0
     if term.id == "position_spring":
         return coefficients[0] > 0
-    if term.id == "command_delay":
-        return coefficients[0] > 0
+    if term.id == "command_delay":  # in samples: shorter than half a sample, a delay belongs to the nominal model
+        return coefficients[0] >= 0.5
     return True
 
 

@@ -92,6 +92,8 @@ class _Rows:
     #: the parts' :class:`_FullRate`, for the Stribeck hump seen as the force is (:func:`_hump`, by vs in ``humps``)
     full_rates: tuple = ()
     humps: dict = field(default_factory=dict, repr=False, compare=False)
+    #: the recording's sample period (s): a command delay's unit
+    period_s: float | None = None
 
 
 def _rows(parts: list, cutoff_hz: float) -> _Rows:
@@ -107,7 +109,7 @@ def _rows(parts: list, cutoff_hz: float) -> _Rows:
     seen = np.concatenate([p.full_rate.as_the_force(_sign(p.full_rate.v, p.full_rate.floor)) for p in parts])
     return _Rows(cat("t"), cat("x"), v, cat("a"), cat("jerk"), cat("force"), floor, cutoff_hz, held, near_rest=near,
                  coulomb_sign=np.where(near, _sign(v, floor), seen), full_rates=tuple(p.full_rate for p in parts),
-                 held_move_direction=held_move, stop_label=stop_label)
+                 held_move_direction=held_move, stop_label=stop_label, period_s=parts[0].period_s)
 
 
 def _near_rest(v: np.ndarray, floor: float, rate_hz: float, cutoff_hz: float) -> np.ndarray:
@@ -314,8 +316,11 @@ def _candidates(rows: _Rows, residual: np.ndarray, train: np.ndarray, accepted: 
                           "acceleration: the force command scales with a",
                           "the moving mass differs from the simulation's (a payload)"))
     if with_sim and "command_delay" not in names:
-        terms.append(Term("command_delay", (rows.jerk * on)[:, None],
-                          lambda c, context: {"delay_s": c[0] / context["mass"]},
+        # in samples of the recording (the jerk term times the simulation's mass and the period): a delay shorter than
+        # half a sample rounds to none, the sub-sample lag another run of the nominal model shows (:func:`_physical`)
+        unit = rows.nominal_mass_kg * rows.period_s
+        terms.append(Term("command_delay", (rows.jerk * on * unit)[:, None],
+                          lambda c, _, period=rows.period_s: {"delay_s": c[0] * period},
                           "time: the force leads the motion (jerk term)",
                           "a transport delay or lag between the command and the force, beyond the nominal sub-sample lag"))
     if with_sim and "force_gain" not in names:
