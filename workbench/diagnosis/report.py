@@ -52,8 +52,8 @@ def _toml_number(value: float) -> str:
 
 
 def _nominal_report(info, coefficients, covariance, names, data, paired=False, sim_lag=None) -> tuple:
-    """(the report's ``nominal``, the nominal axis's mass and viscous friction); ``sim_lag`` the lag
-    coefficient (N·s³/m, the mass times the lag) sized on the simulation's rows, where the nominal lag is that."""
+    """(the report's ``nominal``, the nominal axis's mass and viscous friction); ``sim_lag``, where the nominal
+    lag was sized on the simulation's rows, its jerk coefficient (N·s³/m: the mass times the lag)."""
     errors = np.sqrt(np.maximum(np.diag(covariance), 0.0))
     if paired:
         report = {"source": "simulation metadata; the simulation's own residual subtracted sample by sample",

@@ -211,7 +211,7 @@ def _large_enough(accepted: list, base: np.ndarray, ramps: np.ndarray, target: n
                   threshold: float) -> list:
     """``accepted`` without the terms whose force, fitted on the rows ``rows`` beside ``base``, the others and
     ``ramps``, has an RMS there below ``threshold`` (N), or whose coefficients so fitted are no longer physical (a
-    Stribeck hump fallen below the sliding level: a Coulomb friction on the table, by hand): the first such term
+    Stribeck hump fallen below the sliding level: blind seed 4's table Coulomb friction 094): the first such term
     dropped, again until none is (a term another completes is sized with it)."""
     accepted = list(accepted)
     while accepted:
