@@ -204,3 +204,32 @@ def test_a_table_case_whose_nominal_loop_does_not_hold_is_drawn_again():
     started = np.asarray(channel.t_s) >= _START_UP_S
     error = np.abs(channel[f"{case.axis}/ref"] - channel[f"{case.axis}/pos_true"])[started]
     assert np.max(error) < 2e-3
+
+
+def test_a_delay_whose_run_without_noise_bursts_is_an_unstable_draw():
+    """A delay's share is measured on its run without noise; where that run's force command is twice the run's
+    RMS or more (a limit cycle at the force limit, as blind seed 6 case 100's on the table: 234×), the draw is
+    unstable and drawn again, not measured there."""
+    from workbench.concealed import _measure, _Unstable
+    from workbench.effects import Effect
+    from workbench.recording import Channel, Recording
+
+    t_ns = np.arange(2000, dtype=np.int64) * 1_000_000
+    t = t_ns / 1e9
+
+    def recording(force_scale):
+        signals = {"x/pos_true": 1e-3 * np.sin(t), "x/vel_true": 1e-3 * np.cos(t),
+                   "x/force_cmd": force_scale * np.sin(3 * t), "x/ref": 1e-3 * np.sin(t)}
+        channel = Channel("x/position_loop", t_ns, signals, {key: "" for key in signals})
+        return Recording(channels={"x/position_loop": channel})
+
+    delay = [Effect("command_delay", {"delay_s": 1e-3}, "x")]
+    for silent_scale, bursts in ((1.5, False), (3.0, True)):
+        def run(effects, quantized=True, noisy=True, silent_scale=silent_scale):
+            return recording(1.0 if noisy else silent_scale)
+        if bursts:
+            with pytest.raises(_Unstable):
+                _measure(run, delay, "x", recording(1.0), 1.0)
+        else:
+            ((share, _),) = _measure(run, delay, "x", recording(1.0), 1.0)
+            assert share > 0
