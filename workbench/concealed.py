@@ -258,6 +258,12 @@ def _effect_for(name: str, share: float, axis: str, nominal: Channel, prefix: st
     raise ValueError(f"no concealed form for effect {name!r}")
 
 
+def _force_rate_rms(run, axis: str) -> float:
+    """N/s: the RMS rate of change of the nominal run's force command without noise (a delay's size comes from it)."""
+    silent = run([], quantized=False, noisy=False).channel(f"{axis}/position_loop")
+    return _rms(np.gradient(silent[f"{axis}/force_cmd"], silent.t_s))
+
+
 def _scaled(effect: Effect, factor: float, period: float) -> Effect:
     """``effect`` made smaller by ``factor`` (a delay stays a whole number of samples, at least one)."""
     keys = {"coulomb_friction": ("Fc_N",), "stribeck_friction": ("Fc_N", "Fs_N"), "force_ripple": ("amplitude_N",),
@@ -403,10 +409,7 @@ def _draw_generic(spec: CaseSpec, rng) -> ConcealedCase:
     else:
         raise RuntimeError(f"case {spec.name}: no stable plant drawn")
     prefix = axis_name
-    force_rate_rms = 0.0
-    if "command_delay" in spec.effects:
-        silent = run([], quantized=False, noisy=False).channel(f"{axis_name}/position_loop")
-        force_rate_rms = _rms(np.gradient(silent[f"{axis_name}/force_cmd"], silent.t_s))
+    force_rate_rms = _force_rate_rms(run, axis_name) if "command_delay" in spec.effects else 0.0
     effects = [_effect_for(name, share, axis_name, channel, prefix, axis.command_gain, axis.period_s, duration, rng,
                            force_rate_rms) for name, share in zip(spec.effects, spec.target_shares)]
     full, contributions = nominal, []
@@ -471,10 +474,7 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     channel = nominal.channel(f"{axis_name}/position_loop")
     force = _rms(channel[f"{axis_name}/force_cmd"])
     acceleration_force = mass * _rms(np.gradient(channel[f"{axis_name}/vel_true"], channel.t_s))
-    force_rate_rms = 0.0
-    if "command_delay" in spec.effects:
-        silent = run([], quantized=False, noisy=False).channel(f"{axis_name}/position_loop")
-        force_rate_rms = _rms(np.gradient(silent[f"{axis_name}/force_cmd"], silent.t_s))
+    force_rate_rms = _force_rate_rms(run, axis_name) if "command_delay" in spec.effects else 0.0
     effects = []
     for name, share in zip(spec.effects, spec.target_shares):
         if name == "mass_change":

@@ -175,8 +175,8 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
                 carried += term.columns @ coefficients
         # so is the nominal sub-sample lag (the hold's half sample, the current loop): refitted on the recording's
         # rows, its free jerk column would take any command delay, which is the recording's lag beyond it
-        sim_lag = float(sim_fit[0])
-        carried += base[:, 0] * sim_lag
+        sim_lag = float(sim_fit[0])  # the base is the jerk column alone here
+        carried += rows.jerk * sim_lag
         known = known + carried * is_real
         target = rows.force - known
         base = np.column_stack([np.zeros((rows.t.size, 0))]
