@@ -60,6 +60,17 @@ def test_rls_update_keeps_P_symmetric_positive_definite():
         assert np.all(np.linalg.eigvalsh(P) > 0)
 
 
+def test_rls_holds_its_estimate_when_P_has_lost_its_definiteness():
+    """A run without noise at rest winds P up by 1/ρ a step until rounding leaves φᵀPφ ≤ −ρ (a table run under
+    the adaptive controller without noise divided by zero there): the step is skipped, not divided by zero."""
+    theta, P = np.array([1.0, 2.0, 3.0, 4.0]), -np.eye(4)
+    phi = np.array([1.0, 0.0, 0.0, 0.0])  # φᵀPφ = −1 = −ρ
+    error = rls_update(theta, P, phi, 5.0, 1.0)
+    assert error == 4.0
+    np.testing.assert_array_equal(theta, [1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(P, -np.eye(4))
+
+
 def test_causal_regressor_convention():
     """s(t) = −a1 s(t−1) − a2 s(t−2) + b0 f(t−1) + b1 f(t−2): φ(t) holds only the past."""
     out = np.zeros(4)

@@ -56,6 +56,10 @@ def rls_update_into(theta: np.ndarray, P: np.ndarray, phi: np.ndarray, y: float,
     for i in range(n):
         denominator += phi[i] * P_phi[i]
         error -= phi[i] * theta[i]
+    if not denominator > 0.0:
+        # P has lost its definiteness: long without excitation (a run without noise at rest) it winds up by 1/ρ a
+        # step until rounding leaves φᵀPφ ≤ −ρ; the estimate is held rather than divided by zero
+        return error
     for i in range(n):
         theta[i] += P_phi[i] / denominator * error
     for i in range(n):
