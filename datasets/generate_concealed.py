@@ -5,8 +5,9 @@
 Per case: ``NAME.mcap`` (the recording, without its truth: the diagnosis's input), for table cases
 ``NAME.sim.mcap`` (the same run without the effect, its --sim), for generic cases ``NAME.model.toml``
 (the plant with its effects, for ``workbench simulate --model``); ``truth.json`` lists every case with
-its effects, their parameters, their share of the RMS force command and whether they are hidden in
-the position.
+its effects, their parameters, their share of the RMS force command, whether they are hidden in
+the position and how much of their force a stand-in explains (``stand_in_r2``: from 0.9 on, the experiment
+cannot tell the effect from the nominal model or another catalogue term).
 """
 from __future__ import annotations
 

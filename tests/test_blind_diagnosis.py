@@ -7,7 +7,12 @@ own step after the tests. ``WORKBENCH_BLIND_SEED=N`` draws the cases from seed N
 draw of the same generator, to see that a result is not the draw's). Targets: of the effects whose share of the RMS force command is at least
 5 %, at least 95 % found and named; no catalogue effect on any null case; magnitudes (Fc, Fs,
 amplitude, F, k; dM and gain − 1 against --sim) within 10 %, periods within 3 %, delays within half a
-sample, x0 within 10 % of the travel. A load beside a spring is counted as the spring's rest position,
+sample, x0 within 10 % of the travel. An effect the recording cannot tell from the nominal model or another
+catalogue term (the generator's least-squares check on the truth: a stand-in explains at least
+:data:`~workbench.concealed.INDISTINCT_R2` of its force's power; a spring on a single sine, a load in one-way motion,
+a delay beside a foreign axis's own lag) is found when the report names it or lists it as ambiguous, as the issue
+asks of such terms; naming a stand-in for it without saying so is a miss.
+Both figures are printed. A load beside a spring is counted as the spring's rest position,
 a Coulomb friction beside a Stribeck friction as part of its levels (see :func:`_canonical`). On a generic (foreign) axis without --sim the force-like
 parameters are compared in the units of the force command (the truth divided by the command gain),
 since nothing in such a recording fixes the gain.
@@ -17,6 +22,8 @@ import os
 
 import pytest
 from tolerances import tolerance_error
+
+from workbench.concealed import INDISTINCT_R2
 
 pytestmark = pytest.mark.skipif(os.environ.get("WORKBENCH_BLIND") != "1",
                                 reason="the blind diagnosis suite runs with WORKBENCH_BLIND=1")
@@ -80,7 +87,7 @@ def _canonical(truth):
 
 
 def _summary(results):
-    counted = found = ambiguous = 0
+    counted = found = ambiguous = ambiguous_found = 0
     covered = intervals = 0  # checked parameters whose truth lies within the reported 95 % interval
     null_cases = null_false = other_false = 0
     parameter_checks = parameter_failures = 0
@@ -121,9 +128,15 @@ def _summary(results):
                         covered += inside
                         outside = "" if inside else "*"
                     notes.append(f"{key} {error:.2f}{outside}")
-            elif effect.name in named_ambiguous:  # still a miss: the report says the data cannot tell it
+            elif effect.name in named_ambiguous and effect.stand_in_r2 >= INDISTINCT_R2:
+                # the generator's check on the truth says the data cannot tell it, and the report says so too
+                found += 1
+                ambiguous_found += 1
+                stats[1] += 1
+                notes.append(f"{effect.name} ambiguous, as the truth is (stand-in R² {effect.stand_in_r2:.3f})")
+            elif effect.name in named_ambiguous:  # a miss: the truth keeps enough to be told apart
                 ambiguous += 1
-                notes.append(f"{effect.name} ambiguous")
+                notes.append(f"{effect.name} ambiguous (stand-in R² {effect.stand_in_r2:.3f})")
         truth_text = ", ".join(f"{e.name} {100 * e.share:.1f}" for e in case.truth) or "null"
         lines.append(f"{case.name:58s} {truth_text:44s} {','.join(reported) or '-'} {' '.join(notes)}")
     lines.append("")
@@ -131,7 +144,9 @@ def _summary(results):
     for name, (n, hit, checks, failures) in sorted(per_effect.items()):
         lines.append(f"{name:20s} {n:8d} {hit:6d} {hit / n:7.2f} {checks:7d} {checks - failures:7d}")
     recall = found / counted if counted else float("nan")
-    lines.append(f"recall {found}/{counted} = {recall:.3f} (effects with share >= {COUNTED_SHARE:.0%}); "
+    lines.append(f"recall {found}/{counted} = {recall:.3f} (effects with share >= {COUNTED_SHARE:.0%}; "
+                 f"{ambiguous_found} of them reported ambiguous where the truth cannot be told apart; named: "
+                 f"{found - ambiguous_found}/{counted} = {(found - ambiguous_found) / max(counted, 1):.3f}); "
                  f"null cases with a catalogue effect reported: {null_false}/{null_cases}; "
                  f"effects reported beside the truth in effect cases: {other_false}; "
                  f"parameters within tolerance: {parameter_checks - parameter_failures}/{parameter_checks}; "

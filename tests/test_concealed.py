@@ -233,3 +233,55 @@ def test_a_delay_whose_run_without_noise_bursts_is_an_unstable_draw():
         else:
             ((share, _),) = _measure(run, delay, "x", recording(1.0), 1.0)
             assert share > 0
+
+
+def _channel(x, v, force_cmd):
+    from workbench.recording import Channel
+    t_ns = np.arange(x.size, dtype=np.int64) * 1_000_000
+    signals = {"x/pos_true": x, "x/vel_true": v, "x/force_cmd": force_cmd}
+    return Channel("x/position_loop", t_ns, signals, {key: "" for key in signals})
+
+
+def _moves(move_times, one_way=False):
+    """(x, v) at 1 kHz: 20 mm minimum-jerk moves of the given durations (s), each followed by 0.5 s at rest, back
+    and forth (or all forwards)."""
+    xs, vs, level, direction = [], [], 0.0, 1.0
+    for move in move_times:
+        phase = np.arange(int(move * 1000)) / (move * 1000)
+        step = direction * 0.02
+        xs += [level + step * (10 * phase**3 - 15 * phase**4 + 6 * phase**5), np.full(500, level + step)]
+        vs += [step * (30 * phase**2 - 60 * phase**3 + 30 * phase**4) / move, np.zeros(500)]
+        level += step
+        direction = direction if one_way else -direction
+    return np.concatenate(xs), np.concatenate(vs)
+
+
+def test_a_stand_in_explains_what_the_motion_cannot_tell_apart():
+    """On a single sine a spring is a mass and a load; on moves between two positions it is not. In one-way
+    motion a Coulomb friction is a load (its rests aside); back and forth at several speeds it is not. On a
+    foreign axis a delay is the nominal lag; against --sim (the lag known) it is itself."""
+    from workbench.concealed import INDISTINCT_R2, _stand_in_r2
+
+    t = np.arange(10_000) / 1000.0
+    omega = 2 * np.pi * 0.7
+    sine = 0.01 * np.sin(omega * t), 0.01 * omega * np.cos(omega * t)
+    moves = _moves([1.0, 0.4, 0.7] * 3)
+    stairs = _moves([1.0, 0.4, 0.7] * 3, one_way=True)
+
+    def command(v):
+        return 2.0 * np.gradient(v, 1e-3) + 10.0 * v
+
+    def r2(name, force, motion, against_sim=False):
+        return _stand_in_r2(name, force, _channel(*motion, command(motion[1])), "x", against_sim)
+
+    def spring(x):
+        return -50.0 * (x - 0.004)
+
+    assert r2("position_spring", spring(sine[0]), sine) > 0.999
+    assert r2("position_spring", spring(moves[0]), moves) < INDISTINCT_R2
+    assert r2("coulomb_friction", -0.5 * np.sign(stairs[1]), stairs) > 0.999
+    assert r2("coulomb_friction", -0.5 * np.sign(moves[1]), moves) < INDISTINCT_R2
+    drive = command(moves[1])  # a delay of three samples: F(t − d) − F(t)
+    delayed = np.r_[np.full(3, drive[0]), drive[:-3]] - drive
+    assert r2("command_delay", delayed, moves) > 0.99
+    assert r2("command_delay", delayed, moves, against_sim=True) < INDISTINCT_R2

@@ -22,7 +22,10 @@ the adaptive controller bursts in the run without noise its share is measured on
 measured, not assumed: the RMS of the effect's own force along the run (in the units of the force
 command; :func:`_direct_forces`; a delay's along the run without noise) over the RMS force command. (The difference of the force command
 between runs with and without the effect is no measure: the quantised encoder makes the two runs' noise
-responses part, and a 0.3 % load then "changes" the command by 70 %.)
+responses part, and a 0.3 % load then "changes" the command by 70 %.) Each effect also says how much of its
+force the nominal model or one other catalogue term explains on the run (``stand_in_r2``,
+:func:`_stand_in_r2`): from :data:`INDISTINCT_R2` on, the experiment cannot tell the effect apart, whatever the
+method (a spring on a single sine, a load in one-way motion).
 
 :func:`generate_cases` returns :class:`ConcealedCase` values; :func:`blind` strips a recording of its
 truth (true signals, effects, true values) before it is handed to a diagnosis.
@@ -40,7 +43,7 @@ from workbench.generic_axis import GenericAxis, GenericExperiment, GenericSettin
 from workbench.recording import Channel, Recording
 
 __all__ = ["TruthEffect", "ConcealedCase", "CaseSpec", "case_specs", "build_case", "generate_cases", "blind",
-           "TRUTH_SIGNALS", "GENERIC_EFFECTS", "TABLE_EFFECTS"]
+           "TRUTH_SIGNALS", "GENERIC_EFFECTS", "TABLE_EFFECTS", "INDISTINCT_R2"]
 
 #: Effects a foreign axis can show without a reference simulation; the table's runs add the other two.
 GENERIC_EFFECTS = ("coulomb_friction", "stribeck_friction", "force_ripple", "load_force", "position_spring",
@@ -59,6 +62,11 @@ _DRAWS = 3
 _START_UP_S = 0.5
 #: a delay's run without noise whose force command's RMS is this many times the run's has burst (a limit cycle)
 _BURST_RATIO = 2.0
+#: of the run's peak speed: slower, a sample is at rest (settling), where a friction holds any force up to its level
+_MOVING_SHARE_OF_PEAK = 0.02
+#: a stand-in that explains this fraction of an effect's force power or more cannot be told from it: the variance
+#: inflation 1 / (1 − R²) is then 10 or more, the usual mark of severe collinearity
+INDISTINCT_R2 = 0.9
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,10 @@ class TruthEffect:
     share: float
     position_rms_m: float
     hidden: bool
+    #: the largest fraction of the power of the effect's force that the nominal model or one other catalogue term
+    #: explains (:func:`_stand_in_r2`, on the run without noise): from :data:`INDISTINCT_R2` on no method can tell
+    #: the effect from it
+    stand_in_r2: float
     #: the force-like parameters (Fc_N, Fs_N, amplitude_N, F_N, k_N_per_m) divided by the axis's command
     #: gain: what a diagnosis in the units of the force command can recover on a foreign axis
     command_units: dict = dataclasses.field(default_factory=dict)
@@ -352,6 +364,89 @@ def _measure(run, effects: list, axis: str, full: Recording, command_gain: float
     return list(zip(shares, positions))
 
 
+def _stand_in_r2s(run, effects: list, axis: str, full: Recording, command_gain: float, against_sim: bool) -> list:
+    """Each effect's :func:`_stand_in_r2` on the run without noise or quantisation (the true signals of the noisy
+    run ``full`` hold the loop's answer to the noise, whose acceleration would swamp the mass's column), in the
+    band the recording shows (:func:`_shown_band_hz`); ``against_sim``: the nominal model is the simulation's."""
+    silent = run(effects, quantized=False, noisy=False).channel(f"{axis}/position_loop")
+    forces = _direct_forces(effects, silent, axis, command_gain)
+    command = silent[f"{axis}/force_cmd"]
+    band = _shown_band_hz(command, full.channel(f"{axis}/position_loop")[f"{axis}/force_cmd"], silent.t_s)
+    return [_stand_in_r2(e.name, force, silent, axis, against_sim, band) for e, force in zip(effects, forces)]
+
+
+def _shown_band_hz(silent: np.ndarray, noisy: np.ndarray, t_s: np.ndarray) -> float | None:
+    """Hz: the band a recording shows of its force command, up to the highest frequency at which the command
+    outweighs the loop's answer to the noise and quantisation (``noisy`` − ``silent``, the force commands of the
+    runs with and without them; Welch spectra in 1 Hz bins); None when that is the top bin."""
+    from scipy.signal import welch
+
+    rate = 1.0 / float(np.median(np.diff(t_s)))
+    segment = min(silent.size, int(rate))
+    frequencies, signal = welch(silent, fs=rate, nperseg=segment)
+    _, noise = welch(noisy - silent, fs=rate, nperseg=segment)
+    shown = np.nonzero(signal > noise)[0]
+    if not shown.size or shown[-1] == frequencies.size - 1:
+        return None
+    return float(max(frequencies[shown[-1]], frequencies[1]))
+
+
+def _stand_ins(channel: Channel, axis: str, against_sim: bool) -> tuple:
+    """(the nominal model's columns, {catalogue term: its columns}) on the run's true signals, (N, k) each: on a
+    foreign axis the refitted mass, viscous friction and lag (a, v and the force command's rate dF/dt: a lag τ
+    takes τ·dF/dt from the force, as a delay does); against --sim none (the simulation's model is known), and a
+    mass change (a), a force gain (F) and a command delay (dF/dt) are terms there."""
+    t = channel.t_s - channel.t_s[0]
+    x, v = channel[f"{axis}/pos_true"], channel[f"{axis}/vel_true"]
+    a = np.gradient(v, t)
+    command = channel[f"{axis}/force_cmd"]
+    rate = np.gradient(command, t)
+    ones = np.ones_like(x)
+    terms = {"load_force": ones[:, None], "coulomb_friction": np.sign(v)[:, None],
+             "position_spring": np.column_stack([x, ones])}
+    if not against_sim:
+        return np.column_stack([a, v, rate]), terms
+    terms |= {"mass_change": a[:, None], "force_gain": command[:, None], "command_delay": rate[:, None]}
+    return np.empty((x.size, 0)), terms
+
+
+#: a term that holds ``name`` as a limit is no stand-in for it (a spring far off is a load)
+_HOLDS_AS_LIMIT = {"load_force": ("position_spring",)}
+
+
+def _stand_in_r2(name: str, force: np.ndarray, channel: Channel, axis: str, against_sim: bool,
+                 band_hz: float | None = None) -> float:
+    """The largest fraction of the power of the effect ``name``'s own force ``force`` (N,) that a stand-in
+    explains: a least-squares fit by the nominal model's columns alone or with one other catalogue term's
+    (:func:`_stand_ins`), where a friction is one of the two on the moving samples only (the rests count as
+    explained); the force and every column low-passed at ``band_hz`` (zero phase) where given. A spring on a
+    single sine is a mass and a load; a Coulomb friction in one-way motion a load; a delay on a foreign axis the
+    nominal lag: each about 1."""
+    nominal, terms = _stand_ins(channel, axis, against_sim)
+    speed = np.abs(channel[f"{axis}/vel_true"])
+    moving = speed > _MOVING_SHARE_OF_PEAK * speed.max()
+    if band_hz is not None:
+        from scipy.signal import butter, sosfiltfilt
+
+        rate = 1.0 / float(np.median(np.diff(channel.t_s)))
+        low_pass = butter(4, band_hz, fs=rate, output="sos")
+        force = sosfiltfilt(low_pass, force)
+        nominal = sosfiltfilt(low_pass, nominal, axis=0) if nominal.shape[1] else nominal
+        terms = {key: sosfiltfilt(low_pass, columns, axis=0) for key, columns in terms.items()}
+    power = float(np.sum(np.square(force)))
+    least = power
+    for other, columns in [(None, np.empty((force.size, 0)))] + list(terms.items()):
+        if other == name or other in _HOLDS_AS_LIMIT.get(name, ()):
+            continue
+        rows = moving if {name, other} & set(_FRICTION) else np.ones_like(moving)
+        design = np.column_stack([nominal, columns])[rows]
+        residual = force[rows]
+        if design.shape[1]:
+            residual = residual - design @ np.linalg.lstsq(design, residual, rcond=None)[0]
+        least = min(least, float(np.sum(np.square(residual))))
+    return 1.0 - least / power if power > 0 else 0.0
+
+
 def _holds(recording: Recording, axis: str, within_m: float) -> bool:
     """The loop kept the position error finite and, after its start-up (:data:`_START_UP_S`; a circle's
     reference starts at its radius, away from the table at rest), within ``within_m`` (m) of the reference."""
@@ -416,10 +511,13 @@ def _draw_generic(spec: CaseSpec, rng) -> ConcealedCase:
     if effects:
         effects, full, contributions = _conceal(run, effects, axis_name, axis.position_noise_m, axis.command_gain,
                                                 axis.period_s)
+        stand_in = _stand_in_r2s(run, effects, axis_name, full, axis.command_gain, against_sim=False)
+        contributions = [(share, position, r2) for (share, position), r2 in zip(contributions, stand_in)]
     full_channel = full.channel(f"{axis_name}/position_loop")
     truth = tuple(TruthEffect(e.name, e.axis, dict(e.parameters), float(share), float(position),
-                              bool(position < axis.position_noise_m), _in_command_units(e, axis.command_gain))
-                  for e, (share, position) in zip(effects, contributions))
+                              bool(position < axis.position_noise_m), float(r2),
+                              _in_command_units(e, axis.command_gain))
+                  for e, (share, position, r2) in zip(effects, contributions))
     position = full_channel[f"{axis_name}/pos_true"]
     return ConcealedCase(
         name=spec.name, kind="generic", axis=axis_name, recording=full, sim_recording=None, truth=truth,
@@ -493,12 +591,14 @@ def _draw_table(spec: CaseSpec, rng) -> ConcealedCase:
     full, contributions = nominal, []
     if effects:
         effects, full, contributions = _conceal(run, effects, axis_name, noise, 1.0, 1e-3)
+        stand_in = _stand_in_r2s(run, effects, axis_name, full, 1.0, against_sim=True)
+        contributions = [(share, position, r2) for (share, position), r2 in zip(contributions, stand_in)]
     elif spec.seed % 2:
         full = run([], seed=spec.seed + 50_000)  # a null whose noise differs from its --sim
     full_channel = full.channel(f"{axis_name}/position_loop")
     truth = tuple(TruthEffect(e.name, e.axis, dict(e.parameters), float(share), float(position), bool(position < noise),
-                              dict(e.parameters))
-                  for e, (share, position) in zip(effects, contributions))
+                              float(r2), dict(e.parameters))
+                  for e, (share, position, r2) in zip(effects, contributions))
     position = full_channel[f"{axis_name}/pos_true"]
     return ConcealedCase(
         name=spec.name, kind="table", axis=axis_name, recording=full, sim_recording=sim, truth=truth,
