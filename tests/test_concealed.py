@@ -285,3 +285,15 @@ def test_a_stand_in_explains_what_the_motion_cannot_tell_apart():
     delayed = np.r_[np.full(3, drive[0]), drive[:-3]] - drive
     assert r2("command_delay", delayed, moves) > 0.99
     assert r2("command_delay", delayed, moves, against_sim=True) < INDISTINCT_R2
+
+
+def test_the_band_a_recording_shows_ends_where_the_noise_outweighs_the_command():
+    """The highest frequency at which the command stands above the loop's answer to the noise: a 40 Hz line
+    above a noise floor that outweighs the command elsewhere above 3 Hz; None without noise."""
+    from workbench.concealed import _shown_band_hz
+
+    t = np.arange(10_000) / 1000.0
+    silent = np.sin(2 * np.pi * 3 * t) + 0.1 * np.sin(2 * np.pi * 40 * t)
+    noise = 0.01 * np.random.default_rng(0).normal(size=t.size)
+    assert _shown_band_hz(silent, silent + noise, t) == pytest.approx(40.0, abs=2.5)  # the window's main lobe
+    assert _shown_band_hz(silent, silent, t) is None
