@@ -1,7 +1,8 @@
 """Diagnosis speed: the EMPS recording (goal 5 s) and 60 s two-axis simulated recordings (goal 10 s), one of them
 checked by re-simulation against its --sim, the foreign one at a lower cut-off (the issue's goal holds for the
 whole diagnosis, its checks included), and the foreign one read from a file, as the workbench writes it and as
-another writer's JSON messages, side by side; prints a table."""
+another writer's JSON messages, side by side; and the ripple's spatial spectrum, compiled against numpy's
+per-period exponentials (the baseline, the form it had); prints tables."""
 import sys
 import tempfile
 import time
@@ -30,6 +31,39 @@ def _write_json(recording, path) -> None:
                 writer.add_message(topic, log_time=int(t), publish_time=int(t),
                                    data=json.dumps(dict(zip(keys, map(float, values)))).encode())
         writer.finish()
+
+
+def _spectrum_numpy(x, r, speed, periods, passed):
+    """The baseline: :func:`workbench.diagnosis.terms._spectrum` as numpy's exponentials, 100 periods at a time."""
+    import numpy as np
+
+    power = np.empty(periods.size)
+    for start in range(0, periods.size, 100):
+        block = periods[start:start + 100, None]
+        visible = speed[None, :] < passed * block
+        phase = np.exp(-2j * np.pi * x[None, :] / block) * visible
+        power[start:start + 100] = np.abs(phase @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
+    return power
+
+
+def _spectrum_rows() -> list:
+    """(name, numpy s, compiled s, largest difference over the largest power) of one spectrum: 800 periods
+    over 60 000 samples, as a 60 s run at 1 kHz gives."""
+    import numpy as np
+
+    from workbench.diagnosis.terms import _spectrum
+
+    rng = np.random.default_rng(1)
+    x, r = np.cumsum(rng.normal(size=60_000)) * 1e-5, rng.normal(size=60_000)
+    speed, periods = np.abs(rng.normal(size=60_000)) * 0.05, np.geomspace(1e-4, 1e-2, 800)
+    _spectrum(x, r, speed, periods[:2], 20.0)  # compiled
+    start = time.perf_counter()
+    baseline = _spectrum_numpy(x, r, speed, periods, 20.0)
+    middle = time.perf_counter()
+    fast = _spectrum(x, r, speed, periods, 20.0)
+    end = time.perf_counter()
+    return [("spatial spectrum, 800 periods x 60 000", middle - start, end - middle,
+             float(np.max(np.abs(fast - baseline)) / np.max(baseline)))]
 
 
 def main() -> None:
@@ -81,6 +115,9 @@ def main() -> None:
     print(f"{'case':40s} {'time s':>8s} {'goal s':>8s} {'goal/time':>10s}")
     for name, seconds, goal in rows:
         print(f"{name:40s} {seconds:8.2f} {goal:8.1f} {goal / seconds:10.1f}")
+    print(f"\n{'fast path':40s} {'numpy s':>8s} {'ours s':>8s} {'speed-up':>10s} {'difference':>11s}")
+    for name, baseline, fast, difference in _spectrum_rows():
+        print(f"{name:40s} {baseline:8.3f} {fast:8.3f} {baseline / fast:10.1f} {difference:11.1e}")
 
 
 if __name__ == "__main__":

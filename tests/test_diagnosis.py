@@ -1425,3 +1425,16 @@ def test_a_json_recording_of_another_writer_is_diagnosed_in_its_declared_units(t
     assert main(["diagnose", str(tmp_path / "deg.mcap"), "--json", str(tmp_path / "deg.json")]) == 2
     assert "x/pos is in 'deg'; the diagnosis needs a length" in capsys.readouterr().err
     assert not (tmp_path / "deg.json").exists()
+
+
+def test_the_compiled_spatial_spectrum_is_the_least_squares_one():
+    """The ripple's spectrum against numpy's complex exponentials: the samples whose ripple frequency the
+    filter passes, |Σ r e^(−2πi x/p)|² over their count."""
+    from workbench.diagnosis.terms import _spectrum
+
+    rng = np.random.default_rng(4)
+    x, r, speed = np.cumsum(rng.normal(size=3000)) * 1e-5, rng.normal(size=3000), np.abs(rng.normal(size=3000)) * 0.05
+    periods = np.geomspace(1e-4, 1e-2, 50)
+    visible = speed[None, :] < 20.0 * periods[:, None]
+    expected = np.abs((np.exp(-2j * np.pi * x[None, :] / periods[:, None]) * visible) @ r) ** 2 / visible.sum(axis=1)
+    np.testing.assert_allclose(_spectrum(x, r, speed, periods, 20.0), expected, rtol=1e-10)

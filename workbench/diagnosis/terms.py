@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit, prange
 from scipy import optimize, stats
 
 from workbench.diagnosis.regression import _effective_samples, _fit, _rms
@@ -183,15 +184,8 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
     if span < MINIMUM_RIPPLE_PERIODS * shortest:
         return None
     periods = np.geomspace(shortest, span / MINIMUM_RIPPLE_PERIODS, 800)
-    chunk = 100
-    power = np.empty(periods.size)
-    speeds = np.abs(rows.v[moving])
     cutoff = rows.cutoff_hz
-    for start in range(0, periods.size, chunk):
-        block = periods[start:start + chunk, None]
-        visible = speeds[None, :] < 0.4 * cutoff * block  # the ripple's time frequency passes the filter
-        phase = np.exp(-2j * np.pi * x[None, :] / block) * visible
-        power[start:start + chunk] = np.abs(phase @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
+    power = _spectrum(x, r, speed, periods, 0.4 * cutoff)
     for period in exclude:  # an accepted ripple, to the spectrum's resolution (period / travel)
         power[np.abs(np.log(periods / period)) < max(0.03, period / span)] = 0.0
     best = int(np.argmax(power))
@@ -199,9 +193,29 @@ def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude
         return None  # none, or pinned at an end of the search: no peak inside it
     # refine on a fine grid around the peak
     fine = np.linspace(periods[max(best - 2, 0)], periods[min(best + 2, periods.size - 1)], 60)
-    visible = speeds[None, :] < 0.4 * cutoff * fine[:, None]
-    fine_power = np.abs((np.exp(-2j * np.pi * x[None, :] / fine[:, None]) * visible) @ r) ** 2 / np.maximum(visible.sum(axis=1), 1)
+    fine_power = _spectrum(x, r, speed, fine, 0.4 * cutoff)
     return float(fine[int(np.argmax(fine_power))]), float(np.median(power))
+
+
+@njit(cache=True, parallel=True)
+def _spectrum(x: np.ndarray, r: np.ndarray, speed: np.ndarray, periods: np.ndarray, passed: float) -> np.ndarray:
+    """(P,) the least-squares power of ``r`` (N,) at each spatial period of ``periods`` (P,) m against the position
+    ``x`` (N,) m: |Σ r e^(−2πi x/p)|² over the samples whose ripple frequency the filter passes (``speed`` (N,)
+    m/s below ``passed`` Hz × p), over their count. Compiled: the per-period exponentials of numpy were most of
+    a 60 s two-axis diagnosis (benchmarks/bench_diagnosis.py)."""
+    power = np.empty(periods.size)
+    for j in prange(periods.size):
+        limit = passed * periods[j]
+        wavenumber = 2.0 * math.pi / periods[j]
+        real = imaginary = 0.0
+        count = 0
+        for i in range(x.size):
+            if speed[i] < limit:
+                real += r[i] * math.cos(wavenumber * x[i])
+                imaginary += r[i] * math.sin(wavenumber * x[i])
+                count += 1
+        power[j] = (real * real + imaginary * imaginary) / max(count, 1)
+    return power
 
 
 def _single_columns(rows: _Rows, on: np.ndarray, centre: float) -> dict:
