@@ -245,12 +245,14 @@ def _channel(x, v, force_cmd):
 def _moves(move_times, one_way=False):
     """(x, v) at 1 kHz: 20 mm minimum-jerk moves of the given durations (s), each followed by 0.5 s at rest, back
     and forth (or all forwards)."""
+    from workbench.generic_axis import _minimum_jerk
+
     xs, vs, level, direction = [], [], 0.0, 1.0
     for move in move_times:
-        phase = np.arange(int(move * 1000)) / (move * 1000)
+        shape, rate, _ = _minimum_jerk(np.arange(int(move * 1000)) / (move * 1000))
         step = direction * 0.02
-        xs += [level + step * (10 * phase**3 - 15 * phase**4 + 6 * phase**5), np.full(500, level + step)]
-        vs += [step * (30 * phase**2 - 60 * phase**3 + 30 * phase**4) / move, np.zeros(500)]
+        xs += [level + step * shape, np.full(500, level + step)]
+        vs += [step * rate / move, np.zeros(500)]
         level += step
         direction = direction if one_way else -direction
     return np.concatenate(xs), np.concatenate(vs)

@@ -400,13 +400,13 @@ def _stand_ins(channel: Channel, axis: str, against_sim: bool) -> tuple:
     x, v = channel[f"{axis}/pos_true"], channel[f"{axis}/vel_true"]
     a = np.gradient(v, t)
     command = channel[f"{axis}/force_cmd"]
-    rate = np.gradient(command, t)
+    command_rate = np.gradient(command, t)
     ones = np.ones_like(x)
     terms = {"load_force": ones[:, None], "coulomb_friction": np.sign(v)[:, None],
              "position_spring": np.column_stack([x, ones])}
     if not against_sim:
-        return np.column_stack([a, v, rate]), terms
-    terms |= {"mass_change": a[:, None], "force_gain": command[:, None], "command_delay": rate[:, None]}
+        return np.column_stack([a, v, command_rate]), terms
+    terms |= {"mass_change": a[:, None], "force_gain": command[:, None], "command_delay": command_rate[:, None]}
     return np.empty((x.size, 0)), terms
 
 
