@@ -99,7 +99,9 @@ class _Receiver(threading.Thread):
         super().__init__(name="udp-receiver", daemon=True)
         self.sock = sock
         self.frame_size = frame_size
-        self.full = queue.SimpleQueue()
+        # the main thread waits on ``full`` with a timeout while SIGINT may land: a SimpleQueue.get whose
+        # deadline passes while a signal is handled blocks for ever on CPython 3.11; Queue's does not
+        self.full = queue.Queue()
         self.free = queue.SimpleQueue()
         self.allocated = 0
         self.error = None
@@ -532,9 +534,9 @@ def capture_udp(settings: CaptureSettings, *, log=None, wrap_writer=None) -> Cap
             writer = wrap_writer(writer)
         with writer:
             decoder = _Decoder(layout, writer, reorder_window=settings.reorder_window)
-            log(listening)
-            for number in (signal.SIGINT, signal.SIGTERM):
+            for number in (signal.SIGINT, signal.SIGTERM):  # before the line that tells a caller it may send
                 previous_handlers[number] = signal.signal(number, request_stop)
+            log(listening)
             started_wall = time.time()
             counts = _run(settings, sock, decoder, stop, log)
             drops = socket_drops(sock)

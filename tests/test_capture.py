@@ -6,6 +6,7 @@ target. Counts in the file are compared with the faults the emulator reports it 
 import collections
 import contextlib
 import json
+import os
 import re
 import signal
 import subprocess
@@ -85,7 +86,8 @@ def _capture(tmp_path, output, *extra, layout=LAYOUT):
     with open(log, "w") as stream:
         process = subprocess.Popen([sys.executable, "-m", "workbench.cli", "capture", "udp", "--bind", "127.0.0.1:0",
                                     "--layout", str(layout), "-o", str(output), *extra],
-                                   stdout=subprocess.DEVNULL, stderr=stream)
+                                   stdout=subprocess.DEVNULL, stderr=stream,
+                                   env={**os.environ, "PYTHONFAULTHANDLER": "1"})  # SIGABRT prints every thread's stack
     try:
         deadline = time.monotonic() + 120
         while True:
@@ -109,9 +111,17 @@ def _emulate(port, *arguments, layout=LAYOUT, report=None):
     return json.loads(report.read_text()) if report is not None else None
 
 
-def _stop(process, number=signal.SIGINT):
+def _stop(process, log, number=signal.SIGINT):
+    """Send ``number`` and expect a clean exit; a capture still running after 120 s is aborted and its
+    threads' stacks (faulthandler) are shown with its log."""
     process.send_signal(number)
-    assert process.wait(timeout=120) == 0
+    try:
+        code = process.wait(timeout=120)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGABRT)
+        process.wait(timeout=30)
+        pytest.fail(f"capture still running 120 s after signal {number}:\n{log.read_text()}")
+    assert code == 0, log.read_text()
 
 
 def _read(path):
@@ -125,7 +135,7 @@ def test_thirty_seconds_at_20000_frames_per_second_lose_nothing(tmp_path):
     output = tmp_path / "run.mcap"
     with _capture(tmp_path, output) as (process, port, log):
         sent = _emulate(port, "--simulate", "--duration", "30", report=tmp_path / "sent.json")
-        _stop(process)
+        _stop(process, log)
     capture = _read(output).metadata["capture"]
     assert sent["frames"] == 600_000 and sent["frames_per_s"] == 20_000
     assert {name: capture[name] for name in COUNTS} == {
@@ -141,11 +151,11 @@ def test_thirty_seconds_at_20000_frames_per_second_lose_nothing(tmp_path):
 
 def test_injected_faults_are_counted_exactly(tmp_path):
     output = tmp_path / "faults.mcap"
-    with _capture(tmp_path, output) as (process, port, _):
+    with _capture(tmp_path, output) as (process, port, log):
         sent = _emulate(port, "--simulate", "--duration", "3", "--rate-hz", "2500", "--drop", "0.02",
                         "--duplicate", "0.02", "--reorder", "0.02", "--garbage", "0.02", "--seed", "7",
                         report=tmp_path / "sent.json")
-        _stop(process, signal.SIGTERM)
+        _stop(process, log, signal.SIGTERM)
     recording = _read(output)
     capture = recording.metadata["capture"]
     assert min(sent["dropped"], sent["duplicated"], sent["reordered"], sent["garbage"]) > 100
@@ -176,9 +186,9 @@ def test_a_signal_closes_the_file_properly(tmp_path, number):
     from mcap.reader import make_reader
 
     output = tmp_path / "stopped.mcap"
-    with _capture(tmp_path, output) as (process, port, _):
+    with _capture(tmp_path, output) as (process, port, log):
         _emulate(port, "--simulate", "--duration", "1")
-        _stop(process, number)
+        _stop(process, log, number)
     assert sorted(path.name for path in tmp_path.iterdir()) == ["capture.log", "stopped.mcap"]
     with open(output, "rb") as stream:
         summary = make_reader(stream).get_summary()
@@ -194,9 +204,9 @@ def test_decoded_values_equal_the_sent_ones(tmp_path):
     layout = tmp_path / "exact.toml"
     layout.write_text(EXACT_LAYOUT)
     output = tmp_path / "exact.mcap"
-    with _capture(tmp_path, output, layout=layout) as (process, port, _):
+    with _capture(tmp_path, output, layout=layout) as (process, port, log):
         _emulate(port, "--simulate", "--duration", "0.5", "--first-seq", "65530", layout=layout)
-        _stop(process)
+        _stop(process, log)
     captured = _read(output)
     sent = simulate(SimulationSettings(experiment="square", controller="adaptive"))
     assert captured.metadata["capture"]["lost"] == 0
@@ -219,9 +229,9 @@ def test_the_example_layout_scales_to_si(tmp_path):
     from workbench.simulation import SimulationSettings, simulate
 
     output = tmp_path / "scaled.mcap"
-    with _capture(tmp_path, output) as (process, port, _):
+    with _capture(tmp_path, output) as (process, port, log):
         _emulate(port, "--simulate", "--duration", "0.2")
-        _stop(process)
+        _stop(process, log)
     captured = _read(output)
     sent = simulate(SimulationSettings(experiment="square", controller="adaptive"))
     i_a = sent.signal("x/i_a")[:2000]
@@ -383,9 +393,9 @@ def test_a_recording_file_is_sent_as_it_was_recorded(tmp_path):
     source = simulate(SimulationSettings(experiment="speed-step", controller="pid", duration_s=0.3))
     write_recording(source, tmp_path / "source.mcap")
     output = tmp_path / "captured.mcap"
-    with _capture(tmp_path, output, layout=layout) as (process, port, _):
+    with _capture(tmp_path, output, layout=layout) as (process, port, log):
         _emulate(port, "--recording", str(tmp_path / "source.mcap"), layout=layout)
-        _stop(process)
+        _stop(process, log)
     captured = _read(output)
     for name in ("x/i_a", "y/v_b", "x/pos", "y/force_cmd"):
         np.testing.assert_array_equal(captured.signal(name), source.signal(name))
@@ -419,6 +429,25 @@ def _block(layout, datagrams):
         block.lengths[index] = len(datagram)
     block.count = len(datagrams)
     return block
+
+
+def test_a_signal_as_the_wait_for_a_block_runs_out_does_not_hang_the_capture():
+    """The main loop's wait for a block, interrupted by a signal whose handling outlasts the wait's timeout,
+    still returns (CPython 3.11's SimpleQueue.get then blocks for ever: a CI run hung on it at SIGINT)."""
+    program = """
+import queue, signal, socket, time
+from loggers.udp_capture import _Receiver
+receiver = _Receiver(socket.socket(socket.AF_INET, socket.SOCK_DGRAM), 60)
+signal.signal(signal.SIGALRM, lambda number, frame: time.sleep(0.2))
+signal.setitimer(signal.ITIMER_REAL, 0.05)
+try:
+    receiver.full.get(timeout=0.1)
+except queue.Empty:
+    print("empty")
+"""
+    result = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=60,
+                            cwd=Path(__file__).resolve().parents[1])
+    assert result.stdout.strip() == "empty", result.stderr
 
 
 def test_the_decoder_classifies_by_the_documented_rules():
@@ -461,7 +490,7 @@ def test_capture_view_streams_to_an_rrd_without_a_display(tmp_path, monkeypatch)
     output = tmp_path / "live.mcap"
     with _capture(tmp_path, output, "--view") as (process, port, log):
         _emulate(port, "--simulate", "--experiment", "square", "--duration", "1")
-        _stop(process)
+        _stop(process, log)
     assert "no display" in log.read_text() and f"rerun {output.with_suffix('.rrd')}" in log.read_text()
     result = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(output.with_suffix(".rrd"))],
                             capture_output=True, text=True, timeout=300)
