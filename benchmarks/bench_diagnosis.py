@@ -1,8 +1,10 @@
 """Diagnosis speed: the EMPS recording (goal 5 s) and 60 s two-axis simulated recordings (goal 10 s), one of them
 checked by re-simulation against its --sim, the foreign one at a lower cut-off (the issue's goal holds for the
 whole diagnosis, its checks included), and the foreign one read from a file, as the workbench writes it and as
-another writer's JSON messages, side by side; and the ripple's spatial spectrum, compiled against numpy's
-per-period exponentials (the baseline, the form it had); prints tables."""
+another writer's JSON messages, side by side; and two fast paths against the form each had (the baseline): the
+ripple's spatial spectrum, compiled against numpy's per-period exponentials, and a shape's trials beside a fixed
+design (the ripple's period refined on its grid), projected off the design's range against a fit of the whole
+design at each trial; prints tables."""
 import sys
 import tempfile
 import time
@@ -66,6 +68,30 @@ def _spectrum_rows() -> list:
              float(np.max(np.abs(fast - baseline)) / np.max(baseline)))]
 
 
+def _beside_fixed_rows() -> list:
+    """(name, refit s, projected s, largest relative difference of the error) of 243 ripple periods tried beside a
+    fixed 12-column design on 12 000 rows (a 60 s two-axis run's stacked rows at 100 Hz), as the refinement does."""
+    import numpy as np
+
+    from workbench.diagnosis.regression import _BesideFixed, _fit
+    from workbench.diagnosis.terms import _ripple_columns
+
+    rng = np.random.default_rng(2)
+    rows = 12_000
+    x, v = np.cumsum(rng.normal(size=rows)) * 1e-4, rng.normal(size=rows) * 0.05
+    design, target = rng.normal(size=(rows, 12)), rng.normal(size=rows)
+    periods = 4e-3 * np.linspace(0.75, 1.25, 243)
+    start = time.perf_counter()
+    baseline = [float(r @ r) for r in (_fit(np.column_stack([design, _ripple_columns(x, v, p, 20.0)]), target)[1]
+                                       for p in periods)]
+    middle = time.perf_counter()
+    beside = _BesideFixed(design, target)
+    fast = [beside.ssr_with(_ripple_columns(x, v, p, 20.0)) for p in periods]
+    end = time.perf_counter()
+    return [("shape trials beside a fixed design, 243", middle - start, end - middle,
+             float(np.max(np.abs(np.subtract(fast, baseline)) / np.array(baseline))))]
+
+
 def main() -> None:
     from loggers.mcap_reader import read_recording
     from loggers.mcap_writer import write_recording
@@ -115,8 +141,8 @@ def main() -> None:
     print(f"{'case':40s} {'time s':>8s} {'goal s':>8s} {'goal/time':>10s}")
     for name, seconds, goal in rows:
         print(f"{name:40s} {seconds:8.2f} {goal:8.1f} {goal / seconds:10.1f}")
-    print(f"\n{'fast path':40s} {'numpy s':>8s} {'ours s':>8s} {'speed-up':>10s} {'difference':>11s}")
-    for name, baseline, fast, difference in _spectrum_rows():
+    print(f"\n{'fast path':40s} {'before s':>8s} {'ours s':>8s} {'speed-up':>10s} {'difference':>11s}")
+    for name, baseline, fast, difference in _spectrum_rows() + _beside_fixed_rows():
         print(f"{name:40s} {baseline:8.3f} {fast:8.3f} {baseline / fast:10.1f} {difference:11.1e}")
 
 

@@ -1438,3 +1438,23 @@ def test_the_compiled_spatial_spectrum_is_the_least_squares_one():
     visible = speed[None, :] < 20.0 * periods[:, None]
     expected = np.abs((np.exp(-2j * np.pi * x[None, :] / periods[:, None]) * visible) @ r) ** 2 / visible.sum(axis=1)
     np.testing.assert_allclose(_spectrum(x, r, speed, periods, 20.0), expected, rtol=1e-10)
+
+
+@pytest.mark.parametrize("deficient", [False, True])
+def test_a_trial_beside_a_fixed_design_has_the_error_of_the_whole_fit(deficient):
+    """The error of a shape's trial columns beside a fixed design, projected off its range, equals that of
+    numpy's least squares over all the columns, also where the design's columns are dependent and where a trial
+    column nearly lies in their range."""
+    from workbench.diagnosis.regression import _BesideFixed
+
+    rng = np.random.default_rng(5)
+    design = rng.normal(size=(2000, 8)) * np.geomspace(1e-3, 1e3, 8)
+    if deficient:
+        design[:, -1] = 2 * design[:, 0] - design[:, 1]
+    target = rng.normal(size=2000)
+    beside = _BesideFixed(design, target)
+    for trial in (rng.normal(size=(2000, 2)), np.column_stack([design[:, 2] + 1e-4 * rng.normal(size=2000),
+                                                               rng.normal(size=2000)])):
+        whole = np.column_stack([design, trial])
+        residual = target - whole @ np.linalg.lstsq(whole, target, rcond=None)[0]
+        assert beside.ssr_with(trial) == pytest.approx(float(residual @ residual), rel=1e-9)

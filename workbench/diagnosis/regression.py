@@ -16,6 +16,25 @@ def _fit(X: np.ndarray, y: np.ndarray):
     return coefficients, y - X @ coefficients
 
 
+class _BesideFixed:
+    """Least squares of ``y`` (N,) on a fixed design ``X`` (N, k) beside a few columns that change (a shape
+    parameter searched on a grid): ``X``'s range is found once (an SVD, at the rank numpy's ``lstsq`` takes), so
+    that each trial projects its columns off it, O(N·k·m), instead of fitting all k + m columns again."""
+
+    def __init__(self, X: np.ndarray, y: np.ndarray) -> None:
+        U, s, _ = np.linalg.svd(X, full_matrices=False)
+        rank = int(np.count_nonzero(s > s[0] * max(X.shape) * np.finfo(float).eps)) if s.size and s[0] > 0 else 0
+        self.basis = U[:, :rank]
+        self.residual = y - self.basis @ (self.basis.T @ y)
+
+    def ssr_with(self, columns: np.ndarray) -> float:
+        """The residual sum of squares of ``y`` fitted by ``X`` and ``columns`` (N, m) together."""
+        apart = columns - self.basis @ (self.basis.T @ columns)
+        coefficients, *_ = np.linalg.lstsq(apart, self.residual, rcond=None)
+        r = self.residual - apart @ coefficients
+        return float(r @ r)
+
+
 def _hac_covariance(X: np.ndarray, residual: np.ndarray) -> np.ndarray:
     """Newey–West (Bartlett) covariance of the least-squares coefficients."""
     n = X.shape[0]

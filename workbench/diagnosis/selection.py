@@ -8,7 +8,7 @@ import numpy as np
 from scipy import stats
 
 from workbench.diagnosis.ambiguity import COLLINEAR_SHARE, _ambiguities
-from workbench.diagnosis.regression import _effective_samples, _fit, _hac_covariance, _rms
+from workbench.diagnosis.regression import _BesideFixed, _effective_samples, _fit, _hac_covariance, _rms
 from workbench.diagnosis.terms import Term, _candidates, _load_into_spring, _refine_ripple, _step_candidate
 
 
@@ -290,12 +290,8 @@ def _shape_interval(term: Term, design: np.ndarray, own: np.ndarray, target: np.
     value = next(iter(term.shape.values()))
     grid = np.unique(np.r_[term.shape_grid, value])
     y = target[rows]
-    errors = np.empty(grid.size)
-    for i, candidate in enumerate(grid):
-        trial = design.copy()
-        trial[:, own] = term.reshaped(candidate)
-        _, r = _fit(trial[rows], y)
-        errors[i] = float(r @ r)
+    beside = _BesideFixed(np.delete(design, own, axis=1)[rows], y)
+    errors = np.array([beside.ssr_with(term.reshaped(candidate)[rows]) for candidate in grid])
     _, residual = _fit(design[rows], y)
     best = int(np.argmin(errors))
     within = errors <= errors[best] * math.exp(stats.chi2.ppf(0.95, 1) / _effective_samples(residual))

@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit, prange
 from scipy import optimize, stats
 
-from workbench.diagnosis.regression import _effective_samples, _fit, _rms
+from workbench.diagnosis.regression import _BesideFixed, _effective_samples, _fit, _rms
 
 
 #: a candidate that, in an accepted term's stead, explains this share of what the term explains cannot be told from it
@@ -415,14 +415,13 @@ def _refine_ripple(term: Term, rows: _Rows, design: np.ndarray, target: np.ndarr
         return max(0.03, 0.5 * q / travel)
 
     start = period
+    beside = _BesideFixed(X, y)
 
     def error(p):
         # nor across another ripple's period: the wide first grid would leap its band to the far side
         if any(abs(math.log(p / q)) < band(q) or (p - q) * (start - q) < 0 for q in avoid):
             return math.inf
-        trial = np.column_stack([X, _ripple_columns(x, v, p, rows.cutoff_hz) * weight])
-        _, r = _fit(trial, y)
-        return float(r @ r)
+        return beside.ssr_with(_ripple_columns(x, v, p, rows.cutoff_hz) * weight)
     step = half / 10
     # the error is a comb in the period where the ripple is seen only in places apart (a sine's two ends: the number
     # of periods between them is what the data fix), with teeth far narrower than the spectrum's resolution and a
