@@ -99,10 +99,10 @@ class _Receiver(threading.Thread):
         super().__init__(name="udp-receiver", daemon=True)
         self.sock = sock
         self.frame_size = frame_size
-        # the main thread waits on ``full`` with a timeout while SIGINT may land: a SimpleQueue.get whose
-        # deadline passes while a signal is handled blocks for ever on CPython 3.11; Queue's does not
+        # both are waited on with a timeout while SIGINT may land: a SimpleQueue.get whose deadline passes while a
+        # signal interrupts it blocks for ever on CPython 3.11; Queue's does not
         self.full = queue.Queue()
-        self.free = queue.SimpleQueue()
+        self.free = queue.Queue()
         self.allocated = 0
         self.error = None
         self.cpu_s = 0.0
@@ -116,10 +116,14 @@ class _Receiver(threading.Thread):
             return self.free.get_nowait()
         except queue.Empty:
             pass
-        if self.allocated < MAX_BLOCKS:
-            self.allocated += 1
-            return _Block(BLOCK_FRAMES, self.frame_size)
-        return self.free.get()  # the main thread is far behind: wait for it rather than grow without bound
+        while self.allocated >= MAX_BLOCKS:  # the main thread is far behind: wait for it rather than grow without bound
+            try:
+                return self.free.get(timeout=0.1)
+            except queue.Empty:
+                if self._stop_requested.is_set():
+                    break  # the main thread now waits for this one and hands no block back: what is left needs more
+        self.allocated += 1
+        return _Block(BLOCK_FRAMES, self.frame_size)
 
     def run(self) -> None:
         try:

@@ -450,6 +450,39 @@ except queue.Empty:
     assert result.stdout.strip() == "empty", result.stderr
 
 
+def test_a_receiver_with_every_block_in_flight_still_ends_at_a_stop(monkeypatch):
+    """A main thread far behind leaves the receiver waiting for a spent block; once the capture stops, the main
+    thread hands none back, and the receiver takes new blocks for what the kernel still holds rather than wait."""
+    import socket
+
+    from loggers import udp_capture
+
+    monkeypatch.setattr(udp_capture, "MAX_BLOCKS", 2)
+    monkeypatch.setattr(udp_capture, "BLOCK_FRAMES", 64)
+    receiving = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiving.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    receiving.bind(("127.0.0.1", 0))
+    receiving.setblocking(False)
+    sending = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        for number in range(400):
+            sending.sendto(number.to_bytes(60, "little"), receiving.getsockname())
+        receiver = udp_capture._Receiver(receiving, 60)
+        receiver.start()
+        deadline = time.monotonic() + 30
+        while receiver.full.qsize() < 2 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(0.3)  # now waiting for a block the main thread does not return
+        receiver.stop()
+        receiver.join(timeout=30)
+        assert not receiver.is_alive()
+        blocks = [receiver.full.get_nowait() for _ in range(receiver.full.qsize())]
+        assert sum(block.count for block in blocks) == 400
+    finally:
+        sending.close()
+        receiving.close()
+
+
 def test_the_decoder_classifies_by_the_documented_rules():
     from loggers.udp_capture import _Decoder
 
