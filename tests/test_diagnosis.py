@@ -1031,6 +1031,25 @@ def test_a_hump_that_falls_below_the_sliding_level_once_sized_is_no_stribeck_fri
     assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(case.truth[0].parameters["Fc_N"], rel=0.1)
 
 
+def test_a_table_stribeck_friction_against_sim_is_sized_with_its_approach_to_the_rests():
+    """The generator's case 102 of seed 7: a Stribeck friction on the table's s-curves against --sim (vs 1.2 mm/s).
+    Its hump lives in the approach to a stop and the departure from it: sized away from the rests, as a Coulomb
+    friction is against --sim, Fs came out 11 % low (the truth outside its interval); sized with a free level and
+    ramp at each stop, as without --sim, it is within 1 %."""
+    from workbench.concealed import blind, build_case, case_specs
+
+    case = build_case(case_specs(7)[102])
+    assert case.name == "102-table-stribeck_friction" and case.description["experiment"] == "s-curve"
+    report = diagnose(blind(case.recording), axis=case.axis, sim=case.sim_recording, train_fraction=0.6).report
+    (entry,) = report["effects"]
+    assert entry["id"] == "stribeck_friction"
+    truth = case.truth[0].parameters
+    for name in ("Fc_N", "Fs_N"):
+        assert entry["parameters"][name] == pytest.approx(truth[name], rel=0.1)
+        low, high = entry["ci95"][name]
+        assert low < truth[name] < high
+
+
 def test_a_ripple_the_simulation_shows_too_on_a_short_travel_is_not_a_finding():
     """The generator's null case 075 of seed 5: a PRBS of ±0.33 mm whose run and --sim differ in their noise. The
     table's look-up error is a smooth force along that travel, which both runs show at every period from 0.21 to

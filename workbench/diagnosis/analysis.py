@@ -251,9 +251,10 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     # the departure, so beside it only the stops get a free level and ramp each. Without --sim, unless a term the
     # report names would then be told only at the rests (less than 1 − AMBIGUITY_SHARE of it apart from the rest: a
     # load beside the friction in one-direction motion), or one it chose for the fit unknown (COLLINEAR_SHARE).
-    # Against --sim a friction is always sized away from the rests: sized with them, the blind suite's table
-    # Coulomb frictions came out 10-14 % low (the stops' levels moved seven of eight away). A term that, so
-    # sized, no longer moves the force that matters is no finding
+    # Against --sim a Coulomb friction is always sized away from the rests: sized with them, the blind suite's table
+    # Coulomb frictions came out 10-14 % low (the stops' levels moved seven of eight away). A term that, away from
+    # the rests, no longer moves the force that matters is no finding; a Stribeck friction that is, against --sim
+    # too, is then sized with the stops' levels
     ids = {t.id for t in accepted}
     away = selection & ~rows.near_rest
     away_from_rests, stop_levels = False, np.zeros((rows.t.size, 0))
@@ -275,6 +276,13 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
         ambiguous = [group for group in ambiguous
                      if group["chosen_for_fit"] not in {t.id for t in accepted} - {t.id for t in kept}]
         accepted = kept
+        if sim is not None and "stribeck_friction" in {t.id for t in accepted}:
+            levels = _stop_levels(rows, is_real.astype(float))
+            chosen = {group["chosen_for_fit"] for group in ambiguous}
+            apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
+            terms = np.column_stack([base] + [t.columns for t in accepted] + [ramps, levels])
+            if _all_apart(terms[selection], accepted, base.shape[1], apart):
+                sizing, stop_levels = selection, levels
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
     design = np.column_stack([base] + [t.columns for t in accepted]) if accepted else base
