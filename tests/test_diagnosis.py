@@ -137,6 +137,21 @@ def test_a_sim_of_another_run_is_said_to_be_one(circle_sim, capsys):
     assert "warning: the --sim's position departs" in capsys.readouterr().out
 
 
+def test_a_sim_whose_loop_burst_is_said_to_be_no_simulation_of_the_run():
+    """The 12 s adaptive circle bursts on X from about 7 s (the estimates drift under the one sine's poor excitation:
+    ±6 mm, the force at its limit), and with a Coulomb friction of 0.3 N it does not. Its position departs from the
+    recording's by less than the circle's spread, but its loop follows the reference 13 times worse: the report
+    says the --sim is no simulation of the recording's run."""
+    common = dict(experiment="circle", controller="adaptive", duration_s=12.0)
+    sim = simulate(SimulationSettings(**common))
+    real = simulate(SimulationSettings(**common, effects=(Effect("coulomb_friction", {"Fc_N": 0.3}),)))
+    comparison = diagnose(real, sim=sim).report["comparison"]
+    assert comparison["position_difference_rms_m"] < float(np.std(real.signal("x/pos")))
+    errors = comparison["tracking_error_rms_m"]
+    assert errors["sim"] > 3 * errors["recording"]
+    assert "follows its reference" in comparison["warning"]
+
+
 def test_a_recording_identical_to_its_sim_reports_nothing():
     """The generator's case 072 of seed 2: a table null case whose recording is its simulation, sample for
     sample. The paired residual is exactly zero; the correlations of `locate` are 0 rather than a division by

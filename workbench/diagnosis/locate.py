@@ -14,6 +14,11 @@ from workbench.diagnosis.terms import _binned, _change_point, _drift_columns, _s
 
 #: a narrow spectral peak of the final residual is reported from this frequency up (slower: the motion's own period)
 MINIMUM_PEAK_HZ = 2.0
+#: a --sim whose loop follows its reference this many times worse (RMS error after :data:`START_UP_S`) than the
+#: recording's is no simulation of the recording's run: its loop burst or hunts at the force limit
+SIM_TRACKING_FACTOR = 3.0
+#: the loops' start-up, s: a circle's reference starts at its radius, away from the table at rest
+START_UP_S = 0.5
 
 
 def _drift(t: np.ndarray, v: np.ndarray, residual: np.ndarray, floor: float, threshold: float) -> tuple | None:
@@ -160,4 +165,22 @@ def _compare(recording, sim, axis) -> dict:
             f"the --sim's position departs from the recording's by {comparison['position_difference_rms_m']:.3g} m "
             f"RMS, more than the recording's own spread ({spread:.3g} m): not a simulation of the same run (another "
             "experiment, or a loop that burst), so what it shares with the recording is sized on a different run")
+    errors = {name: _tracking_error(channel, axis) for name, channel in (("recording", a), ("sim", b))}
+    if None not in errors.values():
+        comparison["tracking_error_rms_m"] = errors
+        if "warning" not in comparison and errors["sim"] > SIM_TRACKING_FACTOR * errors["recording"]:
+            comparison["warning"] = (
+                f"the --sim's loop follows its reference {errors['sim'] / errors['recording']:.3g} times worse than the "
+                f"recording's ({errors['sim']:.3g} m RMS against {errors['recording']:.3g} m after {START_UP_S:g} s): "
+                "not a simulation of the same run (a loop that burst or hunts at its force limit), so what it shares "
+                "with the recording is sized on a different run")
     return comparison
+
+
+def _tracking_error(channel, axis: str) -> float | None:
+    """The RMS (m) of the reference minus the position after :data:`START_UP_S`, or None without a reference."""
+    if f"{axis}/ref" not in channel.signals:
+        return None
+    started = channel.t_ns >= channel.t_ns[0] + int(START_UP_S * 1e9)
+    error = np.asarray(channel[f"{axis}/ref"], float) - np.asarray(channel[f"{axis}/pos"], float)
+    return _rms(error[started]) if np.any(started) else None
