@@ -368,6 +368,23 @@ def _generic_friction_run(controller, effect, rate_hz=2000.0):
     return simulate_generic(axis, GenericSettings(experiment="moves", duration_s=12.0, seed=3, effects=(effect,)))
 
 
+def test_the_force_a_friction_holds_at_the_stops_is_no_unexplained_peak():
+    """A Coulomb friction alone on a generic axis under PID at 500 Hz (back-and-forth moves with dwells, no
+    position noise). At each stop the friction holds whatever force the loop leaves, and that repeats with the
+    moves: left in the residual it was reported as an unexplained narrow peak at 2.42 Hz (0.063 N RMS, "a
+    resonance ... or an oscillation"). With a level and a ramp at each stop taken out first, nothing is left."""
+    from workbench.generic_axis import GenericAxis, GenericSettings, simulate_generic
+    axis = GenericAxis(mass_kg=4.0, viscous_N_s_per_m=15.0, command_gain=2.0, force_lag_s=0.3e-3, rate_hz=500.0,
+                       controller="pid", position_noise_m=0.0)
+    run = simulate_generic(axis, GenericSettings(experiment="moves", duration_s=15.0,
+                                                 effects=(Effect("coulomb_friction", {"Fc_N": 0.8}),)))
+    report = diagnose(run).report
+    effects = {e["id"]: e["parameters"] for e in report["effects"]}
+    assert set(effects) == {"coulomb_friction"}
+    assert effects["coulomb_friction"]["Fc_N"] == pytest.approx(0.4, rel=0.02)  # 0.8 N over the command gain of 2
+    assert report["unexplained"] == []
+
+
 def test_a_small_stribeck_hump_names_the_friction_stribeck():
     """A hump of 0.8 Fc at vs = 6 mm/s moves about 2.5 % of the force command (on the true velocity) and less
     on the filtered rows; sized with the Coulomb level, the friction is named Stribeck (before: Coulomb, 13 %

@@ -385,8 +385,13 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
                          for n, v in nominal_info["effects"]] + model_effects
 
     real_rows = is_real
-    unexplained = _unexplained(rows, parameter_residual, real_rows, threshold, force_rms, real.rate_hz,
-                               recording_rows > 0, reference_rms)
+    left = parameter_residual
+    if {"coulomb_friction", "stribeck_friction"} & set(ids):
+        # at a stop the friction holds whatever force the loop leaves: a level and a ramp there are no physics left
+        # out (they repeat with the moves, a narrow peak at their rate beside a plain Coulomb friction)
+        _, left = _fit(_stop_levels(rows, is_real.astype(float)), parameter_residual)
+    unexplained = _unexplained(rows, left, real_rows, threshold, force_rms, real.rate_hz, recording_rows > 0,
+                               reference_rms)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted,
                      recording_rows > 0)
     fit = {}
