@@ -152,6 +152,23 @@ def test_a_sim_whose_loop_burst_is_said_to_be_no_simulation_of_the_run():
     assert "follows its reference" in comparison["warning"]
 
 
+def test_a_recording_that_follows_its_reference_exactly_leaves_the_tracking_ratio_out():
+    """A recording whose position is its reference (a synthetic one) has no tracking error to measure a --sim's
+    against: both errors are given, and no warning is made of a ratio (it divided by zero)."""
+    from workbench.diagnosis.locate import _compare
+
+    t = np.arange(2000, dtype=np.int64) * 1_000_000
+    x = 0.01 * np.sin(np.pi * t / 1e9)
+
+    def run(position):
+        signals = {"x/pos": position, "x/ref": x, "x/force_cmd": np.cos(np.pi * t / 1e9)}
+        units = {"x/pos": "m", "x/ref": "m", "x/force_cmd": "N"}
+        return Recording({"x/position_loop": Channel("x/position_loop", t, signals, units)})
+    comparison = _compare(run(x), run(x + 1e-4 * np.sin(t / 1e8)), "x")
+    assert comparison["tracking_error_rms_m"]["recording"] == 0.0 < comparison["tracking_error_rms_m"]["sim"]
+    assert "warning" not in comparison
+
+
 def test_a_recording_identical_to_its_sim_reports_nothing():
     """The generator's case 072 of seed 2: a table null case whose recording is its simulation, sample for
     sample. The paired residual is exactly zero; the correlations of `locate` are 0 rather than a division by

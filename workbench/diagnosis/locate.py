@@ -168,7 +168,7 @@ def _compare(recording, sim, axis) -> dict:
     errors = {name: _tracking_error(channel, axis) for name, channel in (("recording", a), ("sim", b))}
     if None not in errors.values():
         comparison["tracking_error_rms_m"] = errors
-        if "warning" not in comparison and errors["sim"] > SIM_TRACKING_FACTOR * errors["recording"]:
+        if "warning" not in comparison and errors["sim"] > SIM_TRACKING_FACTOR * errors["recording"] > 0:
             comparison["warning"] = (
                 f"the --sim's loop follows its reference {errors['sim'] / errors['recording']:.3g} times worse than the "
                 f"recording's ({errors['sim']:.3g} m RMS against {errors['recording']:.3g} m after {START_UP_S:g} s): "
