@@ -402,6 +402,27 @@ def test_the_force_a_friction_holds_at_the_stops_is_no_unexplained_peak():
     assert report["unexplained"] == []
 
 
+def test_the_stops_columns_are_a_level_and_a_ramp_on_each_stops_rows():
+    """Each stop's two columns: its rows' weight (zero elsewhere, and on rows of weight zero), and that weight times
+    the time from the stop's weighted mean time; in the order of the stops' numbers."""
+    from types import SimpleNamespace
+
+    from workbench.diagnosis.terms import _stop_levels
+
+    rng = np.random.default_rng(1)
+    t = np.sort(rng.uniform(0.0, 50.0, 3000))
+    label = np.repeat(np.where(np.arange(60) % 3, np.arange(60), 0), 50)  # stops 1, 2, 4, 5, 7, … of 50 rows
+    on = (rng.random(t.size) < 0.9) * rng.choice([1.0, 2.0], t.size)
+    levels = _stop_levels(SimpleNamespace(t=t, stop_label=label), on)
+    numbers = [n for n in np.unique(label) if n > 0]
+    assert levels.shape == (t.size, 2 * len(numbers))
+    for column, number in enumerate(numbers):
+        weight = np.where(label == number, on, 0.0)
+        centre = np.sum(weight * t) / np.sum(weight)
+        np.testing.assert_allclose(levels[:, column], weight)
+        np.testing.assert_allclose(levels[:, len(numbers) + column], weight * (t - centre), atol=1e-12)
+
+
 def test_a_small_stribeck_hump_names_the_friction_stribeck():
     """A hump of 0.8 Fc at vs = 6 mm/s moves about 2.5 % of the force command (on the true velocity) and less
     on the filtered rows; sized with the Coulomb level, the friction is named Stribeck (before: Coulomb, 13 %

@@ -164,9 +164,17 @@ def _stop_levels(rows: _Rows, on: np.ndarray) -> np.ndarray:
     """(N, 2 stops) a free level and a free ramp in time at each stop on the rows ``on`` (at rest the static
     friction holds whatever force the loop's integrator leaves, and that keeps changing)."""
     label = np.where(on != 0, rows.stop_label, 0)
-    stops = (label[:, None] == np.unique(label[label > 0])[None, :]) * on[:, None]
-    centre = (rows.t @ stops) / np.maximum(stops.sum(axis=0), 1.0)
-    return np.column_stack([stops, stops * (rows.t[:, None] - centre[None, :])])
+    at = np.flatnonzero(label > 0)
+    numbers, stop = np.unique(label[at], return_inverse=True)  # each stop row's column, 0 … stops − 1
+    weight, t = on[at], rows.t[at]
+    # filled row by row: the stops are disjoint, so a comparison of every row with every stop was most of the
+    # time a long recording took to build them (2.6 s of a 300 s run's 10.8 s diagnosis)
+    count = numbers.size
+    centre = np.bincount(stop, weight * t, count) / np.maximum(np.bincount(stop, weight, count), 1.0)
+    levels = np.zeros((rows.t.size, 2 * count))
+    levels[at, stop] = weight
+    levels[at, count + stop] = weight * (t - centre[stop])
+    return levels
 
 
 def _spatial_period(rows: _Rows, residual: np.ndarray, mask: np.ndarray, exclude: list) -> tuple | None:
