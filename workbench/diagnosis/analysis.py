@@ -258,18 +258,17 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     ids = {t.id for t in accepted}
     away = selection & ~rows.near_rest
     away_from_rests, stop_levels = False, np.zeros((rows.t.size, 0))
+    # each stop's free level and ramp, beside a friction: for its sizing and for what is left unexplained
+    levels = _stop_levels(rows, is_real.astype(float)) if {"coulomb_friction", "stribeck_friction"} & ids else None
     if sim is not None and {"coulomb_friction", "stribeck_friction"} & ids:
         away_from_rests = True
     elif sim is None and "coulomb_friction" in ids:
-        chosen = {group["chosen_for_fit"] for group in ambiguous}
-        apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
+        apart = _apart_shares(accepted, ambiguous)
         terms = np.column_stack([base] + [t.columns for t in accepted] + [ramps])
         if "stribeck_friction" not in ids and _all_apart(terms[away], accepted, base.shape[1], apart):
             away_from_rests = True
-        else:
-            levels = _stop_levels(rows, is_real.astype(float))
-            if _all_apart(np.column_stack([terms, levels])[selection], accepted, base.shape[1], apart):
-                stop_levels = levels
+        elif _all_apart(np.column_stack([terms, levels])[selection], accepted, base.shape[1], apart):
+            stop_levels = levels
     sizing = away if away_from_rests else selection
     if away_from_rests:
         kept = _large_enough(accepted, base, ramps, target, sizing, threshold)
@@ -277,11 +276,8 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
                      if group["chosen_for_fit"] not in {t.id for t in accepted} - {t.id for t in kept}]
         accepted = kept
         if sim is not None and "stribeck_friction" in {t.id for t in accepted}:
-            levels = _stop_levels(rows, is_real.astype(float))
-            chosen = {group["chosen_for_fit"] for group in ambiguous}
-            apart = [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
             terms = np.column_stack([base] + [t.columns for t in accepted] + [ramps, levels])
-            if _all_apart(terms[selection], accepted, base.shape[1], apart):
+            if _all_apart(terms[selection], accepted, base.shape[1], _apart_shares(accepted, ambiguous)):
                 sizing, stop_levels = selection, levels
 
     # final fits: selection numbers on training rows; reported parameters from all rows of the recording
@@ -389,7 +385,7 @@ def _diagnosis(recording, *, axis: str, sim, train_fraction: float, validate, ca
     if {"coulomb_friction", "stribeck_friction"} & set(ids):
         # at a stop the friction holds whatever force the loop leaves: a level and a ramp there are no physics left
         # out (they repeat with the moves, a narrow peak at their rate beside a plain Coulomb friction)
-        _, left = _fit(_stop_levels(rows, is_real.astype(float)), parameter_residual)
+        _, left = _fit(levels, parameter_residual)
     unexplained = _unexplained(rows, left, real_rows, threshold, force_rms, real.rate_hz, recording_rows > 0,
                                reference_rms)
     locate = _locate(rows, rows.force - nominal_prediction, real_rows, nominal_info, force_rms, real, accepted,
@@ -481,3 +477,11 @@ def _paired_residual(real: KinematicData, sim: KinematicData, info: dict, train:
     if not _rms((residual - paired)[held_out]) < _rms((residual - lag[0] * real.jerk)[held_out]):
         return None
     return paired
+
+
+def _apart_shares(accepted: list, ambiguous: list) -> list:
+    """The share of each accepted term's tested columns another design may explain before the term is unknown
+    there (:func:`_all_apart`): :data:`COLLINEAR_SHARE` for a term chosen for the fit in an ambiguity, else
+    :data:`AMBIGUITY_SHARE`."""
+    chosen = {group["chosen_for_fit"] for group in ambiguous}
+    return [COLLINEAR_SHARE if term.id in chosen else AMBIGUITY_SHARE for term in accepted]
